@@ -1,0 +1,30 @@
+"""Error types whose messages are meant to be shown to a user on one line.
+
+Every error the CLI reports as ``topobench: error: <message>`` (exit status 2)
+derives from :class:`TopobenchError`; anything else is a bug and keeps its
+traceback.
+"""
+
+
+class TopobenchError(Exception):
+    """A user-facing error: the message names the problem in one line."""
+
+
+class WorldError(TopobenchError):
+    """A world file or world specification is malformed or inconsistent."""
+
+
+class InvalidActionError(TopobenchError):
+    """A strategy chose an action that is not a port offset of the current vertex."""
+
+
+class LogError(TopobenchError):
+    """An observation log is malformed or inconsistent with itself."""
+
+
+class OptionError(TopobenchError):
+    """An unknown entry name, option key or out-of-range option value."""
+
+
+class TreeTooLargeError(TopobenchError):
+    """An unpruned manager would hold more hypotheses than its cap allows."""

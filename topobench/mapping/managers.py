@@ -1,0 +1,185 @@
+"""Hypothesis managers: ``full``, ``dst`` and ``hma`` over one shared expansion.
+
+A manager sees only observations and the robot's actions (DESIGN.md §2).  It
+holds the current level of the exploration tree in one of two engines —
+``fast`` (default, :mod:`.fast`) or ``reference`` (:mod:`.reference`) — which
+return identical ranked sets.
+
+**Exhaustion.**  With a small ``n`` every retained hypothesis can be shown
+inconsistent at once and the set dies out.  The manager then reports status
+``exhausted`` with the step, never an empty answer silently.  With
+``recover=true`` it re-runs the log so far with ``2n`` (doubling again while
+the re-run also dies out, up to ``MAX_RECOVER_N``) and carries on; each
+recovery is recorded as ``(step, new n)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..protocols import Observation
+from .fast import FastEngine
+from .policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
+from .reference import ReferenceEngine
+
+MAX_RECOVER_N = 1 << 20
+ENGINES = {"fast": FastEngine, "reference": ReferenceEngine}
+
+
+class _Common(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    engine: Literal["fast", "reference"] = Field("fast", description="fast (numba rows) or reference (plain Python)")
+    multigraph: bool = Field(False, description="allow self-loops and parallel edges in hypotheses")
+    w1: float = Field(1e6, gt=0, description="ranking weight on 1/vertices")
+    w2: float = Field(1.0, ge=0, description="ranking weight on 1/(pending+1)")
+
+
+class FullOptions(_Common):
+    cap: int = Field(100_000, ge=1, description="most hypotheses a level may hold before the run stops with an error")
+
+
+class DSTOptions(_Common):
+    gamma: float = Field(1.05, ge=1.0, description="threshold slope: prune models larger than gamma*s + c")
+    c: float = Field(2.0, ge=0.0, description="threshold offset")
+    cap: int = Field(100_000, ge=1, description="most hypotheses a level may hold before the run stops with an error")
+
+
+class HMAOptions(_Common):
+    n: int = Field(100, ge=1, description="hypotheses kept per level (N)")
+    use_features: bool = Field(False, description="rank with the feature agreement metric theta")
+    omega: float = Field(2.0, gt=0, description="prune candidates with theta above omega")
+    recover: bool = Field(False, description="when the set dies out, re-run the log with 2N and carry on")
+
+
+def policy_for(kind: str, opts: BaseModel) -> Policy:
+    common = dict(w1=opts.w1, w2=opts.w2, multigraph=opts.multigraph)  # type: ignore[attr-defined]
+    if kind == "full":
+        return Policy(keep=KEEP_ALL, cap=opts.cap, **common)  # type: ignore[attr-defined]
+    if kind == "dst":
+        return Policy(keep=KEEP_DST, gamma=opts.gamma, c=opts.c, cap=opts.cap, **common)  # type: ignore[attr-defined]
+    o: HMAOptions = opts  # type: ignore[assignment]
+    return Policy(keep=KEEP_TOP_N, n=o.n, use_features=o.use_features, omega=o.omega, **common)
+
+
+class TreeManager:
+    """Online inference over the exploration tree with one selection policy."""
+
+    def __init__(self, policy: Policy, engine: str = "fast", recover: bool = False) -> None:
+        self.policy = policy
+        self.engine_name = engine
+        self.recover = recover
+        self.observations: list[Observation] = []
+        self.actions: list[int] = []
+        self.level_sizes: list[int] = []
+        self.candidate_sizes: list[int] = []
+        self.status = "ok"
+        self.exhausted_step: int | None = None
+        self.recoveries: list[tuple[int, int]] = []
+        self.max_held = 0
+        self.peak_bytes = 0
+        self.wall_s = 0.0
+        self._engine: Any = None
+
+    # -- the online interface -------------------------------------------
+    def start(self, obs: Observation) -> None:
+        t0 = time.perf_counter()
+        self.observations = [obs]
+        self.actions = []
+        self._engine = ENGINES[self.engine_name](self.policy, obs.degree, self._features(obs))
+        self.level_sizes = [1]
+        self.candidate_sizes = [1]
+        self._account()
+        self.wall_s += time.perf_counter() - t0
+
+    def update(self, action: int, obs: Observation) -> None:
+        t0 = time.perf_counter()
+        self.observations.append(obs)
+        self.actions.append(int(action))
+        if self.status != "exhausted":
+            n_cand = self._engine.step(int(action), obs.degree, self._features(obs))
+            self.candidate_sizes.append(n_cand)
+            self.level_sizes.append(len(self._engine))
+            if len(self._engine) == 0:
+                self._die_out()
+            self._account()
+        else:
+            self.candidate_sizes.append(0)
+            self.level_sizes.append(0)
+        self.wall_s += time.perf_counter() - t0
+
+    @property
+    def held(self) -> int:
+        return 0 if self._engine is None else len(self._engine)
+
+    def ranked(self, limit: int | None = None) -> list[dict[str, Any]]:
+        """The held hypotheses in rank order, in the export format of DESIGN.md (``infer --json``)."""
+        if self._engine is None:
+            return []
+        out = self._engine.export()
+        return out if limit is None else out[:limit]
+
+    # -- internals -------------------------------------------------------
+    def _features(self, obs: Observation) -> np.ndarray | None:
+        if not self.policy.use_features or obs.features is None:
+            return None
+        return np.asarray(obs.features, dtype=float)
+
+    def _account(self) -> None:
+        self.max_held = max(self.max_held, len(self._engine))
+        self.peak_bytes = max(self.peak_bytes, self._engine.nbytes())
+
+    def _die_out(self) -> None:
+        step = len(self.actions)
+        if not (self.recover and self.policy.keep == KEEP_TOP_N):
+            self.status = "exhausted"
+            self.exhausted_step = step
+            return
+        n = self.policy.n
+        while n < MAX_RECOVER_N:
+            n *= 2
+            pol = replace(self.policy, n=n)
+            sizes, cands, eng = replay(pol, self.engine_name, self.observations, self.actions)
+            self.peak_bytes = max(self.peak_bytes, eng.nbytes())
+            if len(eng):
+                self.policy = pol
+                self._engine = eng
+                self.level_sizes, self.candidate_sizes = sizes, cands
+                self.max_held = max(self.max_held, max(sizes))
+                self.recoveries.append((step, n))
+                return
+        self.status = "exhausted"
+        self.exhausted_step = step
+
+
+def replay(policy: Policy, engine: str, observations: list[Observation], actions: list[int]
+           ) -> tuple[list[int], list[int], Any]:
+    """Run an engine over a whole log; returns (level sizes, candidate counts, engine).
+    Stops early (padding with zeros) if the set dies out."""
+    use = policy.use_features
+
+    def feats(o: Observation) -> np.ndarray | None:
+        return None if not use or o.features is None else np.asarray(o.features, dtype=float)
+
+    eng = ENGINES[engine](policy, observations[0].degree, feats(observations[0]))
+    sizes, cands = [1], [1]
+    for a, o in zip(actions, observations[1:]):
+        if len(eng) == 0:
+            sizes.append(0)
+            cands.append(0)
+            continue
+        cands.append(eng.step(a, o.degree, feats(o)))
+        sizes.append(len(eng))
+    return sizes, cands, eng
+
+
+def make_manager(kind: str, options: BaseModel) -> TreeManager:
+    return TreeManager(policy_for(kind, options), options.engine,  # type: ignore[attr-defined]
+                       recover=bool(getattr(options, "recover", False)))
+
+
+MANAGER_OPTIONS: dict[str, type[BaseModel]] = {"full": FullOptions, "dst": DSTOptions, "hma": HMAOptions}

@@ -1,0 +1,158 @@
+"""The reference engine: one plain Python object per hypothesis.
+
+Short and obvious on purpose: it is the oracle the fast engine
+(:mod:`topobench.mapping.fast`) is tested against, candidate for candidate.
+The expansion is DESIGN.md §1 word for word.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import TreeTooLargeError
+from .policy import KEEP_ALL, KEEP_DST, Policy, topo_weight
+from .theta import theta_from_stats
+
+Port = tuple[int, int]  # (vertex, port in that vertex's own frame)
+
+
+@dataclass
+class Hyp:
+    degrees: list[int]
+    partner: list[list[Port | None]]  # partner[v][p]: the joined port, or None (pending)
+    position: Port                    # (vertex, reference port)
+    counts: list[int] = field(default_factory=list)       # feature statistics per vertex
+    sums: list[np.ndarray] = field(default_factory=list)
+    outers: list[np.ndarray] = field(default_factory=list)
+    theta: float | None = None
+
+    @property
+    def pending(self) -> int:
+        return sum(p is None for ports in self.partner for p in ports)
+
+    def copy(self) -> "Hyp":
+        return Hyp(list(self.degrees), [list(p) for p in self.partner], self.position,
+                   list(self.counts), list(self.sums), list(self.outers), self.theta)
+
+    def observe(self, v: int, f: np.ndarray | None) -> None:
+        if f is None:
+            return
+        if v == len(self.counts):
+            self.counts.append(1)
+            self.sums.append(f.copy())
+            self.outers.append(np.outer(f, f))
+        else:
+            self.counts[v] += 1
+            self.sums[v] = self.sums[v] + f
+            self.outers[v] = self.outers[v] + np.outer(f, f)
+        self.theta = theta_from_stats(self.counts, self.sums, self.outers)
+
+
+def root(degree: int, f: np.ndarray | None) -> Hyp:
+    h = Hyp([degree], [[None] * degree], (0, 0))
+    h.observe(0, f)
+    return h
+
+
+def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool) -> list[Hyp]:
+    """Every consistent child after action ``r`` and observed degree ``d``, in candidate order."""
+    v, ref = h.position
+    p = (ref + r) % h.degrees[v]
+    joined = h.partner[v][p]
+    out = []
+    if joined is not None:
+        w, s = joined
+        if h.degrees[w] == d:
+            c = h.copy()
+            c.position = (w, s)
+            c.observe(w, f)
+            out.append(c)
+        return out
+    neighbours = {q[0] for q in h.partner[v] if q is not None}
+    for w in range(len(h.degrees)):
+        if h.degrees[w] != d or (not multigraph and (w == v or w in neighbours)):
+            continue
+        for s in range(d):
+            if h.partner[w][s] is None and (w, s) != (v, p):
+                c = h.copy()
+                c.partner[v][p], c.partner[w][s] = (w, s), (v, p)
+                c.position = (w, s)
+                c.observe(w, f)
+                out.append(c)
+    c = h.copy()
+    new = len(c.degrees)
+    c.degrees.append(d)
+    c.partner.append([None] * d)
+    c.partner[v][p], c.partner[new][0] = (new, 0), (v, p)
+    c.position = (new, 0)
+    c.observe(new, f)
+    out.append(c)
+    return out
+
+
+def weight(h: Hyp, policy: Policy) -> float:
+    w = topo_weight(len(h.degrees), h.pending, policy.w1, policy.w2)
+    if policy.use_features and h.theta is not None:
+        w = w / h.theta
+    return w
+
+
+class ReferenceEngine:
+    """Holds the ranked list of hypotheses; ``step`` expands and prunes one level."""
+
+    def __init__(self, policy: Policy, degree: int, features: np.ndarray | None) -> None:
+        self.policy = policy
+        self.hyps = [root(degree, features)]
+
+    def step(self, r: int, d: int, f: np.ndarray | None) -> int:
+        """Expand every hypothesis; keep what the policy keeps.  Returns the number of candidates."""
+        pol = self.policy
+        cands = [c for h in self.hyps for c in children(h, r, d, f, pol.multigraph)]
+        n_cand = len(cands)
+        if pol.use_features:
+            cands = [c for c in cands if c.theta is None or c.theta <= pol.omega]
+        if pol.keep == KEEP_DST and cands:
+            smallest = min(len(c.degrees) for c in cands)
+            cands = [c for c in cands if len(c.degrees) <= pol.gamma * smallest + pol.c]
+        ranked = sorted(cands, key=lambda c: -weight(c, pol))  # stable: ties keep candidate order
+        if pol.keep == KEEP_ALL or pol.keep == KEEP_DST:
+            if len(ranked) > pol.cap:
+                raise TreeTooLargeError(
+                    f"the tree level holds {len(ranked)} hypotheses, over the cap of {pol.cap}; "
+                    "raise cap or use the hma manager with a bounded n"
+                )
+            self.hyps = ranked
+        else:
+            self.hyps = ranked[: pol.n]
+        return n_cand
+
+    def __len__(self) -> int:
+        return len(self.hyps)
+
+    def export(self) -> list[dict]:
+        return [export_hyp(h) for h in self.hyps]
+
+    def nbytes(self) -> int:
+        """A deep size estimate of the held state (for the memory column)."""
+        total = 0
+        for h in self.hyps:
+            total += sys.getsizeof(h) + sys.getsizeof(h.degrees) + sys.getsizeof(h.partner)
+            total += sum(sys.getsizeof(p) + 72 * len(p) for p in h.partner)
+            total += sum(a.nbytes for a in h.sums) + sum(a.nbytes for a in h.outers)
+        return total
+
+
+def export_hyp(h: Hyp) -> dict:
+    edges = sorted(
+        [v, p, w, s] for v, ports in enumerate(h.partner) for p, q in enumerate(ports)
+        if q is not None for (w, s) in [q] if (v, p) <= (w, s)
+    )
+    pending = [[v, p] for v, ports in enumerate(h.partner) for p, q in enumerate(ports) if q is None]
+    return {
+        "vertices": len(h.degrees), "pending": len(pending), "closed": not pending,
+        "degrees": list(h.degrees), "edges": edges, "pending_ports": pending,
+        "position": list(h.position), "theta": h.theta,
+    }

@@ -1,0 +1,166 @@
+"""Versioned world suites shipped as data files.
+
+A suite is a named list of worlds built from a *recipe* (generator family,
+parameters per world, base seed).  The built worlds ship in
+``topobench/suites/data/<name>.json`` and ``manifest.json`` records each
+suite's version, world count and the sha256 of its canonical content, so a
+published score names exactly the worlds it was measured on.  ``tests`` rebuild
+every suite from its recipe and compare hashes; ``python -m topobench.suites``
+regenerates the files after a deliberate change (bump ``SUITE_VERSION``).
+
+World ``i`` of a suite is drawn from ``numpy.random.default_rng([seed, i])``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..errors import WorldError
+from ..worlds.generators import generate
+from ..worlds.world import World, WorldSpec
+
+SUITE_VERSION = "1"
+DATA = Path(__file__).parent / "data"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How to rebuild a suite: ``params[i]`` are world ``i``'s generator parameters."""
+
+    family: str
+    seed: int
+    params: tuple[tuple[tuple[str, Any], ...], ...]
+
+    def build(self, name: str) -> list[World]:
+        return [
+            generate(self.family, [self.seed, i], name=f"{name}/{i}", **dict(p))
+            for i, p in enumerate(self.params)
+        ]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"family": self.family, "seed": self.seed, "params": [dict(p) for p in self.params]}
+
+
+def _same(count: int, **params: Any) -> tuple[tuple[tuple[str, Any], ...], ...]:
+    return tuple(tuple(sorted(params.items())) for _ in range(count))
+
+
+def _each(rows: list[dict[str, Any]]) -> tuple[tuple[tuple[str, Any], ...], ...]:
+    return tuple(tuple(sorted(r.items())) for r in rows)
+
+
+def _builtin_recipes() -> dict[str, Recipe]:
+    r: dict[str, Recipe] = {}
+    for k, ratio in enumerate((1.2, 1.4, 1.6, 1.8, 2.0)):
+        r[f"paper-10-{ratio}"] = Recipe("delaunay", 1000 + k, _same(100, n=10, ratio=ratio))
+    for k, ratio in enumerate((1.2, 1.4, 1.6)):
+        r[f"paper-30-{ratio}"] = Recipe("delaunay", 3000 + k, _same(100, n=30, ratio=ratio))
+    r["paper-50-1.2"] = Recipe("delaunay", 5000, _same(10, n=50, ratio=1.2))
+    r["hard-cycle"] = Recipe("cycle", 7001, _each([{"n": 6 + i} for i in range(10)]))
+    r["hard-prism"] = Recipe("prism", 7002, _each([{"k": 3 + i} for i in range(10)]))
+    r["hard-ladder"] = Recipe("ladder", 7003, _each([{"k": 3 + i} for i in range(10)]))
+    r["hard-grid"] = Recipe(
+        "grid", 7004,
+        _each([{"rows": a, "cols": b} for a, b in [(2, 3), (2, 4), (2, 5), (3, 3), (3, 4), (3, 5), (2, 6), (4, 4), (3, 6), (4, 5)]]),
+    )
+    r["hard-deg24"] = Recipe("deg24", 7005, _each([{"k": 3 + i // 2, "subdivide": 2 + i} for i in range(10)]))
+    r["hard-tree"] = Recipe("tree", 7006, _each([{"n": 6 + i} for i in range(10)]))
+    r["hard-regular"] = Recipe("regular", 7007, _each([{"n": 6 + 2 * (i // 2), "d": 3} for i in range(10)]))
+    tiny = [
+        ("cycle", {"n": 3}), ("cycle", {"n": 5}), ("prism", {"k": 3}), ("grid", {"rows": 2, "cols": 3}),
+        ("tree", {"n": 6}), ("delaunay", {"n": 6, "ratio": 1.4}), ("delaunay", {"n": 8, "ratio": 1.5}),
+        ("deg24", {"k": 3, "subdivide": 2}),
+    ]
+    r["ci-tiny"] = Recipe("mixed", 7100, _each([{"family": f, **p} for f, p in tiny]))
+    return r
+
+
+RECIPES: dict[str, Recipe] = _builtin_recipes()
+
+
+def build_suite(name: str, recipe: Recipe | None = None) -> list[World]:
+    recipe = recipe or RECIPES[name]
+    if recipe.family == "mixed":
+        out = []
+        for i, p in enumerate(recipe.params):
+            d = dict(p)
+            fam = d.pop("family")
+            out.append(generate(fam, [recipe.seed, i], name=f"{name}/{i}", **d))
+        return out
+    return recipe.build(name)
+
+
+def suite_hash(specs: list[WorldSpec]) -> str:
+    h = hashlib.sha256()
+    for s in specs:
+        h.update(s.canonical_json().encode())
+        h.update(b"\n")
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A loaded suite: its worlds plus the identity a result must record."""
+
+    name: str
+    version: str
+    sha256: str
+    worlds: tuple[World, ...] = field(repr=False)
+    source: str = "topobench"
+
+    def __len__(self) -> int:
+        return len(self.worlds)
+
+    def __getitem__(self, i: int) -> World:
+        if not 0 <= i < len(self.worlds):
+            raise WorldError(f"suite {self.name!r} has worlds 0..{len(self.worlds) - 1}, not {i}")
+        return self.worlds[i]
+
+
+def _manifest() -> dict[str, Any]:
+    return json.loads(resources.files(__package__).joinpath("data/manifest.json").read_text())
+
+
+@lru_cache(maxsize=None)
+def load_builtin_suite(name: str) -> Suite:
+    """Load a shipped suite, checking its content against the manifest hash."""
+    man = _manifest()["suites"]
+    if name not in man:
+        raise WorldError(f"unknown suite {name!r}; shipped: {', '.join(sorted(man))}")
+    entry = man[name]
+    raw = json.loads(resources.files(__package__).joinpath(f"data/{name}.json").read_text())
+    specs = [WorldSpec.model_validate(w) for w in raw["worlds"]]
+    digest = suite_hash(specs)
+    if digest != entry["sha256"]:
+        raise WorldError(f"suite {name!r}: content hash {digest[:12]} does not match the manifest's {entry['sha256'][:12]}")
+    return Suite(name, entry["version"], digest, tuple(World.from_spec(s) for s in specs))
+
+
+def builtin_suite_names() -> list[str]:
+    return sorted(_manifest()["suites"])
+
+
+def write_suites(out: Path = DATA) -> dict[str, Any]:
+    """Rebuild every suite from its recipe and write the data files and manifest."""
+    out.mkdir(parents=True, exist_ok=True)
+    manifest: dict[str, Any] = {"version": SUITE_VERSION, "suites": {}}
+    for name in sorted(RECIPES):
+        specs = [w.to_spec() for w in build_suite(name)]
+        (out / f"{name}.json").write_text(
+            json.dumps({"name": name, "version": SUITE_VERSION, "recipe": RECIPES[name].to_json(),
+                        "worlds": [s.model_dump(mode="json") for s in specs]}, separators=(",", ":")) + "\n"
+        )
+        manifest["suites"][name] = {
+            "version": SUITE_VERSION,
+            "worlds": len(specs),
+            "sha256": suite_hash(specs),
+            "recipe": RECIPES[name].to_json(),
+        }
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+    return manifest
