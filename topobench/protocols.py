@@ -59,3 +59,135 @@ class Strategy(Protocol):
     def reset(self, seed: int) -> None: ...
 
     def act(self, observation: Observation, belief: Any) -> "Action | _Halt": ...
+
+
+class ObservationLog(BaseModel):
+    """An observation log (DESIGN.md §3): one more observation than actions.
+
+    A robot that recorded its walk hands this to ``topobench infer``; ``run
+    --save-log`` writes one.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    observations: list[Observation] = Field(min_length=1)
+    actions: list[int]
+
+
+class HypothesisView(BaseModel):
+    """One ranked hypothesis as a strategy may read it (immutable).
+
+    Ports are in each vertex's own frame (port 0 = first arrival); ``edges`` are
+    ``(v, p, w, s)`` joins; ``pending_ports`` the gateways not yet joined;
+    ``position`` the robot's ``(vertex, reference port)`` in this model.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    vertices: int
+    pending: int
+    closed: bool
+    degrees: tuple[int, ...]
+    edges: tuple[tuple[int, int, int, int], ...]
+    pending_ports: tuple[tuple[int, int], ...]
+    position: tuple[int, int]
+    theta: float | None = None
+
+
+@runtime_checkable
+class HypothesisManager(Protocol):
+    """Online map inference from observations and actions only.
+
+    ``start`` takes the first observation; ``update`` each action and the
+    observation it led to.  ``ranked(limit)`` returns the held hypotheses best
+    first as dicts of the ``infer --json`` format; ``held`` is how many there
+    are.  ``status`` is ``"ok"`` or ``"exhausted"``; ``max_held``,
+    ``peak_bytes``, ``wall_s`` and ``level_sizes`` are what the harness
+    reports.
+    """
+
+    status: str
+    max_held: int
+    peak_bytes: int
+    wall_s: float
+    level_sizes: list[int]
+
+    def start(self, obs: Observation) -> None: ...
+
+    def update(self, action: int, obs: Observation) -> None: ...
+
+    def ranked(self, limit: int | None = None) -> list[dict[str, Any]]: ...
+
+    @property
+    def held(self) -> int: ...
+
+
+@runtime_checkable
+class WorldSource(Protocol):
+    """Something that yields named, hashed worlds: a suite (shipped or a plugin's)."""
+
+    name: str
+    version: str
+    sha256: str
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, i: int) -> Any: ...
+
+
+class FeatureSettings(BaseModel):
+    """Feature vectors for a trial (paper §V-B): means ~ N(0, sigma I_m)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sigma: float = Field(ge=0)
+    m: int = Field(4, ge=1, le=64)
+
+
+class TrialSpec(BaseModel):
+    """Everything that determines one trial; the same spec gives the same result.
+
+    ``world`` is ``SUITE:INDEX`` or a world file path.  ``seed`` is split with
+    ``numpy.random.SeedSequence(seed).spawn(3)`` into the strategy's seed, the
+    feature means and the observation noise, so changing one stream never
+    shifts another.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    world: str
+    strategy: str = "lbe"
+    strategy_options: dict[str, Any] = Field(default_factory=dict)
+    manager: str = "hma"
+    manager_options: dict[str, Any] = Field(default_factory=dict)
+    stop: str = "cover"
+    features: FeatureSettings | None = None
+    seed: int = Field(0, ge=0)
+
+
+class TrialResult(BaseModel):
+    """What the harness reports for one trial (``run --json`` prints these fields).
+
+    ``status``: ``ok``; ``exhausted`` (the manager's set died out);
+    ``error`` (the strategy or manager raised); ``invalid`` (an invalid
+    action); ``timeout`` and ``oom`` (set by the competition's worker limits).
+    ``capped`` is true when the stop rule's step cap ended the trial before
+    its goal (edge coverage, or HALT).
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    status: str
+    solved: bool = False
+    isomorphic: bool = False
+    rank: int | None = None
+    cover_step: int | None = None
+    vertex_cover_step: int | None = None
+    steps: int = 0
+    halted: bool = False
+    capped: bool = False
+    max_hypotheses: int = 0
+    peak_bytes: int = 0
+    wall_s: float = 0.0
+    reason: str | None = None
+    stderr_tail: str | None = None

@@ -120,8 +120,7 @@ class TreeManager:
         """The held hypotheses in rank order, in the export format of DESIGN.md (``infer --json``)."""
         if self._engine is None:
             return []
-        out = self._engine.export()
-        return out if limit is None else out[:limit]
+        return self._engine.export(limit)
 
     # -- internals -------------------------------------------------------
     def _features(self, obs: Observation) -> np.ndarray | None:

@@ -132,8 +132,8 @@ class ReferenceEngine:
     def __len__(self) -> int:
         return len(self.hyps)
 
-    def export(self) -> list[dict]:
-        return [export_hyp(h) for h in self.hyps]
+    def export(self, limit: int | None = None) -> list[dict]:
+        return [export_hyp(h) for h in self.hyps[:limit]]
 
     def nbytes(self) -> int:
         """A deep size estimate of the held state (for the memory column)."""

@@ -1,0 +1,162 @@
+"""The ``topobench`` command.
+
+Every command has ``--help``; every command that reports has ``--json``
+printing one JSON document on stdout.  A :class:`~topobench.errors.TopobenchError`
+(bad file, unknown name or option, out-of-range value) is printed as
+``topobench: error: <message>`` on stderr with exit status 2; plugins that
+failed to load are reported once each as warnings on stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+from rich.console import Console
+
+from . import __version__
+from .errors import OptionError, TopobenchError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Exploration strategies for pure topological mapping, in competition.")
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+
+
+def _registry() -> Any:
+    from .plugins import registry
+
+    reg = registry()
+    if not getattr(reg, "_warned", False):
+        for name, reason in reg.failures:
+            err.print(f"topobench: warning: plugin {name!r} not loaded: {reason}", markup=False, highlight=False)
+        reg._warned = True  # type: ignore[attr-defined]
+    return reg
+
+
+def _emit_json(doc: Any) -> None:
+    sys.stdout.write(json.dumps(doc) + "\n")
+
+
+def _features(text: str | None) -> dict[str, Any] | None:
+    if text is None:
+        return None
+    from .options import parse_kv
+
+    kv = parse_kv([x for x in text.split(",") if x])
+    bad = sorted(set(kv) - {"sigma", "m"})
+    if bad or "sigma" not in kv:
+        raise OptionError(f"--features {text!r}: use sigma=S[,m=M]")
+    try:
+        sigma = float(kv["sigma"])
+        m = int(kv.get("m", 4))
+    except ValueError:
+        raise OptionError(f"--features {text!r}: sigma must be a number and m a whole number") from None
+    if sigma < 0 or not 1 <= m <= 64:
+        raise OptionError(f"--features {text!r}: need sigma >= 0 and 1 <= m <= 64")
+    return {"sigma": sigma, "m": m}
+
+
+@app.callback(invoke_without_command=True)
+def _root(version: bool = typer.Option(False, "--version", help="print the version and exit")) -> None:
+    if version:
+        out.print(f"topobench {__version__}")
+        raise typer.Exit()
+
+
+@app.command()
+def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+    """The registered world suites: version, worlds, vertex/edge counts and content hash."""
+    from .reports import suites_table
+
+    reg = _registry()
+    rows = []
+    for name in reg.names("suite"):
+        e = reg.get("suite", name)
+        s = e.create()
+        nv = [w.n for w in s.worlds] if hasattr(s, "worlds") else [s[i].n for i in range(len(s))]
+        ne = [w.n_edges for w in s.worlds] if hasattr(s, "worlds") else [s[i].n_edges for i in range(len(s))]
+        rows.append({"name": name, "plugin": e.plugin, "version": s.version, "worlds": len(s),
+                     "vertices": [min(nv), max(nv)], "edges": [min(ne), max(ne)], "sha256": s.sha256})
+    if as_json:
+        _emit_json(rows)
+    else:
+        out.print(suites_table(rows))
+
+
+@app.command()
+def run(
+    world: str = typer.Option(..., "--world", help="SUITE:INDEX or a world file (JSON, node-link JSON, GraphML)"),
+    strategy: str = typer.Option("lbe", "--strategy", help="strategy name (see `topobench list`)"),
+    strategy_option: list[str] = typer.Option([], "--strategy-option", help="K=V, repeatable"),
+    manager: str = typer.Option("hma", "--manager", help="manager name"),
+    manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
+    stop: str = typer.Option("cover", "--stop", help="cover[:CAP] (default cap 20000), steps:T or halt[:CAP]"),
+    features: Optional[str] = typer.Option(None, "--features", help="sigma=S[,m=M]: noisy feature vectors (off by default)"),
+    seed: int = typer.Option(0, "--seed", min=0, help="the trial's seed"),
+    save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
+    record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),
+    record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in the recording"),
+    as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
+) -> None:
+    """Run one trial and score it.  Exit 0 when the trial ran (whatever it
+    solved), 1 when the strategy or manager failed (status error/invalid)."""
+    from .harness.infer import write_log
+    from .harness.trial import run_trial
+    from .options import parse_kv
+    from .protocols import TrialSpec
+    from .reports import print_result
+
+    reg = _registry()
+    spec = TrialSpec(world=world, strategy=strategy, strategy_options=parse_kv(strategy_option), manager=manager,
+                     manager_options=parse_kv(manager_option), stop=stop, features=_features(features), seed=seed)
+    observer = None
+    if record is not None:
+        from .recording import TrialRecorder
+
+        observer = TrialRecorder(record, recording_id=f"run-{world}-{strategy}-{seed}", top_k=record_top)
+    outcome = run_trial(spec, reg, observer=observer)
+    if save_log is not None:
+        write_log(outcome.log, save_log)
+    if as_json:
+        _emit_json(outcome.result.model_dump(mode="json"))
+    else:
+        print_result(out, spec, outcome.result)
+    if outcome.result.status in ("error", "invalid"):
+        raise typer.Exit(1)
+
+
+@app.command()
+def infer(
+    log: Path = typer.Argument(..., help="an observation log (JSON, DESIGN.md §3)"),
+    manager: str = typer.Option("hma", "--manager", help="manager name"),
+    manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
+    n: Optional[int] = typer.Option(None, "-n", min=1, help="hypotheses kept per level (top-N managers)"),
+    double: bool = typer.Option(False, "--double", help="N = 1, 2, 4, ... until a closed model is retained"),
+    top: Optional[int] = typer.Option(None, "--top", min=0, help="print only the best K hypotheses"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Ranked maps for a recorded observation log."""
+    from .harness.infer import infer as run_infer
+    from .harness.infer import read_log
+    from .options import parse_kv
+    from .reports import infer_table
+
+    reg = _registry()
+    parsed = read_log(log)
+    res = run_infer(parsed, manager, parse_kv(manager_option), n=n, double=double, reg=reg)
+    if as_json:
+        _emit_json(res.to_json(top))
+    else:
+        infer_table(out, res.to_json(10 if top is None else top))
+
+
+def main() -> None:
+    try:
+        app(standalone_mode=True)
+    except TopobenchError as exc:
+        err.print(f"topobench: error: {exc}", markup=False, highlight=False)
+        sys.exit(2)

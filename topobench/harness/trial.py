@@ -1,0 +1,157 @@
+"""One trial: a strategy walks a world, a manager infers the map, the harness scores.
+
+Data flows one way (DESIGN.md §2).  The harness alone holds the world and the
+:class:`~topobench.robot.Robot`; the strategy gets each
+:class:`~topobench.protocols.Observation` and a lazy
+:class:`~topobench.belief.Belief`; the manager gets observations and actions.
+Scoring happens once, at the end.
+
+Decisions the issues leave open:
+
+* Seeds: ``SeedSequence(seed).spawn(3)`` gives the strategy's seed, the
+  feature means' generator and the observation noise's generator.
+* A world file that carries its own feature means keeps them when the trial
+  asks for no features; ``features=`` replaces them.
+* HALT ends the trial under every stop rule (``halted`` in the result); under
+  ``halt`` it is the goal, under ``cover``/``steps`` an early stop.
+* A strategy that raises gets status ``error``, an invalid action ``invalid``,
+  a manager that raises (e.g. ``full`` past its cap) ``error``; the reason is
+  one line and the walk so far is kept in the log.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..belief import Belief
+from ..errors import InvalidActionError, TopobenchError
+from ..plugins import Registry, registry
+from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
+from ..robot import Robot, check_action
+from ..scoring import any_isomorphic, true_rank
+from ..stop import parse_stop
+from ..worlds.features import draw_feature_means
+from ..worlds.world import World
+from .worlds import resolve_world
+
+
+class TrialObserver(Protocol):
+    """Harness-side hooks (recording): they may read the truth; nothing flows back."""
+
+    def on_start(self, world: World, robot: Robot, manager: Any) -> None: ...
+
+    def on_step(self, step: int, action: int, obs: Observation, robot: Robot, manager: Any) -> None: ...
+
+    def on_end(self, result: TrialResult, robot: Robot, manager: Any) -> None: ...
+
+
+@dataclass
+class TrialOutcome:
+    result: TrialResult
+    log: ObservationLog
+    world_hash: str
+    ranked: list[dict[str, Any]] = field(default_factory=list, repr=False)
+
+
+def trial_seeds(seed: int) -> tuple[int, np.random.Generator, np.random.Generator]:
+    s_strategy, s_means, s_noise = np.random.SeedSequence(seed).spawn(3)
+    return int(s_strategy.generate_state(1)[0]), np.random.default_rng(s_means), np.random.default_rng(s_noise)
+
+
+def _one_line(exc: BaseException) -> str:
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno}" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
+
+
+def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = None
+            ) -> tuple[World, str, Any, Any]:
+    """Resolve and validate everything a trial needs before it starts (so bad
+    names and options fail fast, as one-line errors)."""
+    reg = reg or registry()
+    parse_stop(spec.stop)
+    s_entry = reg.get("strategy", spec.strategy)
+    m_entry = reg.get("manager", spec.manager)
+    s_opts = s_entry.make_options(spec.strategy_options)
+    m_opts = m_entry.make_options(spec.manager_options)
+    if world is None:
+        world, whash = resolve_world(spec.world, reg)
+    else:
+        whash = world.sha256()
+    return world, whash, s_entry.create(s_opts), m_entry.create(m_opts)
+
+
+def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None = None,
+              observer: TrialObserver | None = None) -> TrialOutcome:
+    world, whash, strategy, manager = prepare(spec, reg, world)
+    stop = parse_stop(spec.stop)
+    strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
+    if spec.features is not None:
+        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
+    robot = Robot(world, 0, feature_rng=noise_rng)
+    obs = robot.observe()
+    observations, actions = [obs], []
+    status, reason, halted = "ok", None, False
+    t0 = time.perf_counter()
+    try:
+        manager.start(obs)
+    except Exception as exc:  # noqa: BLE001
+        status, reason = "error", f"manager {spec.manager!r} raised {_one_line(exc)}"
+    belief = Belief(manager.ranked, lambda: manager.held)
+    if observer is not None:
+        observer.on_start(world, robot, manager)
+    limit = stop.limit
+    while status == "ok" and robot.steps < limit:
+        if stop.kind == "cover" and robot.covered:
+            break
+        try:
+            raw = strategy.act(obs, belief)
+        except Exception as exc:  # noqa: BLE001
+            status, reason = "error", f"strategy {spec.strategy!r} raised {_one_line(exc)}"
+            break
+        if raw is HALT:
+            halted = True
+            break
+        try:
+            action = check_action(raw, obs.degree)
+        except InvalidActionError as exc:
+            status, reason = "invalid", f"strategy {spec.strategy!r}: {exc} at step {robot.steps}"
+            break
+        obs = robot.move(action)
+        actions.append(action)
+        observations.append(obs)
+        try:
+            manager.update(action, obs)
+        except Exception as exc:  # noqa: BLE001
+            status, reason = "error", (str(exc) if isinstance(exc, TopobenchError)
+                                       else f"manager {spec.manager!r} raised {_one_line(exc)}")
+            break
+        belief.invalidate()
+        if observer is not None:
+            observer.on_step(robot.steps, action, obs, robot, manager)
+        if manager.status == "exhausted" and status == "ok":
+            status, reason = "exhausted", f"the hypothesis set died out at step {robot.steps}"
+    goal_met = {"cover": robot.covered, "halt": halted, "steps": True}[stop.kind]
+    ranked: list[dict[str, Any]] = []
+    rank = None
+    iso = False
+    if status == "ok":
+        ranked = manager.ranked()
+        rank = true_rank(world, ranked, (robot.vertex, robot.ref))
+        iso = any_isomorphic(world, ranked)
+    result = TrialResult(
+        status=status, solved=rank is not None, isomorphic=iso, rank=rank,
+        cover_step=robot.edge_cover_step, vertex_cover_step=robot.vertex_cover_step, steps=robot.steps,
+        halted=halted, capped=status == "ok" and not goal_met and not halted,
+        max_hypotheses=int(getattr(manager, "max_held", 0)), peak_bytes=int(getattr(manager, "peak_bytes", 0)),
+        wall_s=float(getattr(manager, "wall_s", time.perf_counter() - t0)), reason=reason,
+    )
+    if observer is not None:
+        observer.on_end(result, robot, manager)
+    log = ObservationLog.model_construct(observations=observations, actions=actions)
+    return TrialOutcome(result, log, whash, ranked)

@@ -1,0 +1,32 @@
+"""Resolving a trial's world reference: ``SUITE:INDEX`` or a world file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import WorldError
+from ..plugins import Registry, registry
+from ..worlds.io import load_world
+from ..worlds.world import World
+
+
+def split_ref(ref: str) -> tuple[str, int] | None:
+    """``("paper-10-1.6", 3)`` for ``"paper-10-1.6:3"``; None for anything else."""
+    name, sep, idx = ref.rpartition(":")
+    if not sep or not name or not idx.lstrip("-").isdigit():
+        return None
+    return name, int(idx)
+
+
+def resolve_world(ref: str, reg: Registry | None = None) -> tuple[World, str]:
+    """The world and the identity (suite hash or file hash) a result records."""
+    path = Path(ref)
+    if path.is_file():
+        w = load_world(path)
+        return w, w.sha256()
+    parsed = split_ref(ref)
+    if parsed is None:
+        raise WorldError(f"world {ref!r}: no such file, and not of the form SUITE:INDEX")
+    name, idx = parsed
+    suite = (reg or registry()).get("suite", name).create()
+    return suite[idx], suite.sha256

@@ -1,0 +1,51 @@
+"""Human-readable rendering of command results (rich tables and summaries)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from .protocols import TrialResult, TrialSpec
+
+
+def suites_table(rows: list[dict[str, Any]]) -> Table:
+    t = Table(title="world suites")
+    for col in ("name", "plugin", "version", "worlds", "vertices", "edges", "sha256"):
+        t.add_column(col, justify="right" if col in ("worlds", "vertices", "edges") else "left")
+    for r in rows:
+        span = lambda a: str(a[0]) if a[0] == a[1] else f"{a[0]}-{a[1]}"  # noqa: E731
+        t.add_row(r["name"], r["plugin"], r["version"], str(r["worlds"]), span(r["vertices"]), span(r["edges"]),
+                  r["sha256"][:16])
+    return t
+
+
+def print_result(console: Console, spec: TrialSpec, r: TrialResult) -> None:
+    console.print(f"[bold]{spec.strategy}[/] on {spec.world} with {spec.manager} (stop {spec.stop}, seed {spec.seed})")
+    verdict = "[green]solved[/]" if r.solved else "[red]not solved[/]"
+    console.print(f"  status {r.status}: {verdict}; true map rank {r.rank if r.rank else '-'}; "
+                  f"isomorphic model held: {'yes' if r.isomorphic else 'no'}")
+    cov = r.cover_step if r.cover_step is not None else "not reached"
+    vcov = r.vertex_cover_step if r.vertex_cover_step is not None else "not reached"
+    console.print(f"  {r.steps} steps; edge coverage at {cov}; vertex coverage at {vcov}"
+                  + ("; stopped by the step cap" if r.capped else "") + ("; the strategy halted" if r.halted else ""))
+    console.print(f"  most hypotheses held {r.max_hypotheses}; peak manager state {r.peak_bytes / 1024:.1f} KiB; "
+                  f"inference {r.wall_s:.3f} s")
+    if r.reason:
+        console.print(f"  reason: {r.reason}", markup=False)
+
+
+def infer_table(console: Console, doc: dict[str, Any]) -> None:
+    sizes = doc["level_sizes"]
+    console.print(f"status {doc['status']}; N = {doc['n']}; {len(sizes)} observations; most held {max(sizes)}; "
+                  f"{doc['wall_s']:.3f} s" + (f"; tried N = {doc['attempts']}" if doc.get("attempts") else ""))
+    t = Table(title="ranked hypotheses")
+    for col in ("rank", "vertices", "pending", "closed", "theta", "position", "edges"):
+        t.add_column(col)
+    for i, h in enumerate(doc["hypotheses"]):
+        edges = " ".join(f"{v}.{p}-{w}.{s}" for v, p, w, s in h["edges"])
+        theta = "-" if h["theta"] is None else f"{h['theta']:.3f}"
+        t.add_row(str(i + 1), str(h["vertices"]), str(h["pending"]), "yes" if h["closed"] else "no", theta,
+                  f"{h['position'][0]}.{h['position'][1]}", edges if len(edges) < 120 else edges[:117] + "...")
+    console.print(t)
