@@ -19,10 +19,13 @@ from .base import Plan, PlanStrategy, leave_and_return, stay
 
 
 class BFT(PlanStrategy):
+    level: int = 0  #: the level being explored (read by tests and recordings)
+
     def plan(self, degree: int) -> Plan:
         offset = 0
         level = 1
         while True:
+            self.level = level
             offset = yield from self.explore(level, degree, offset, root=True)
             level += 1
 

@@ -52,6 +52,14 @@ def _from_networkx(g: nx.Graph, name: str, source: str) -> World:
 def load_world(path: str | Path) -> World:
     """Load a world from any accepted file; errors name the file and the fault."""
     p = Path(path)
+    try:
+        return _load(p)
+    except WorldError as exc:
+        msg = str(exc)
+        raise WorldError(msg if msg.startswith(str(p)) else f"{p}: {msg}") from None
+
+
+def _load(p: Path) -> World:
     if not p.exists():
         raise WorldError(f"{p}: no such world file")
     name = p.stem

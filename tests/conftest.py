@@ -1,0 +1,8 @@
+import pytest
+
+from helpers import run_cli
+
+
+@pytest.fixture
+def cli():
+    return run_cli
