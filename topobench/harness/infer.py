@@ -31,7 +31,7 @@ def parse_log(text: str, source: str) -> ObservationLog:
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise LogError(f"log {source}: not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+        raise LogError(f"log {source}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     try:
         log = ObservationLog.model_validate(raw)
     except ValidationError as exc:
