@@ -23,8 +23,11 @@ from topobench.protocols import TrialSpec
 
 
 def log_of(world: str, seed: int, features=None):
+    """The walk to edge coverage, recorded with a manager that never dies out
+    (the walk does not depend on the manager: LBE ignores its belief)."""
     spec = TrialSpec(world=world, strategy="lbe", strategy_options={"p": 0.99}, manager="hma",
-                     manager_options={"n": 1}, stop="cover", seed=seed, features=features)
+                     manager_options={"n": 1, "recover": True, "engine": "fast"}, stop="cover", seed=seed,
+                     features=features)
     return run_trial(spec).log
 
 
@@ -56,17 +59,20 @@ def main() -> None:
               f"{ef.export(1)[0]['vertices']} vertices")
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
+    # With omega = 2 most 30-node feature runs die out long before coverage (see the
+    # closing note of issue 3), which would flatter the timing; omega is raised so
+    # that every level holds the full N = 100 and the walk runs to edge coverage.
     feat = {"sigma": 8.0, "m": 4}
+    fpol = Policy(n=100, use_features=True, omega=1e9)
     walls = []
     for i in range(5):
-        spec = TrialSpec(world=f"paper-30-1.6:{i}", strategy="lbe", strategy_options={"p": 0.99}, manager="hma",
-                         manager_options={"n": 100, "use_features": True}, seed=i, features=feat)
-        t0 = time.perf_counter()
-        r = run_trial(spec).result
-        walls.append(time.perf_counter() - t0)
-        print(f"   paper-30-1.6:{i} features sigma=8: {r.steps} steps, status {r.status}, solved {r.solved}, "
-              f"{walls[-1]:.2f} s")
-    print(f"2. features on, 30 nodes, sigma 8, N=100: {sum(walls) / len(walls):.2f} s per trial (goal <= 2 s)")
+        log = log_of(f"paper-30-1.6:{i}", i, feat)
+        t, eng = timed(fpol, "fast", log)
+        walls.append(t)
+        print(f"   paper-30-1.6:{i} features sigma=8: {len(log.actions)} steps to coverage, {len(eng)} held at the "
+              f"end, {t:.2f} s")
+    print(f"2. features on, 30 nodes, sigma 8, N=100, to edge coverage: {sum(walls) / len(walls):.2f} s per trial "
+          "(goal <= 2 s)")
     print(f"3. bytes per held hypothesis at 50 vertices: {per_hyp:.0f} (goal <= 1024)")
 
 

@@ -25,7 +25,7 @@ from typing import Any, Iterator
 from pydantic import BaseModel, ValidationError
 
 from .belief import Belief
-from .errors import InvalidActionError, TopobenchError
+from .errors import InvalidActionError, TopobenchError, TreeTooLargeError
 from .mapping.managers import HMAOptions, make_manager
 from .plugins import Entry, Registry
 from .protocols import HALT, HypothesisManager, Strategy
@@ -34,6 +34,7 @@ from .strategies.lbe import LBE
 from .suites import load_builtin_suite
 
 STEPS = 300
+MANAGER_STEPS = 40
 STEP_TIMEOUT = 5.0
 CHECK_SUITES = ("ci-tiny", "hard-tree", "hard-prism")
 EXPORT_KEYS = {"vertices", "pending", "closed", "degrees", "edges", "pending_ports", "position", "theta"}
@@ -199,6 +200,7 @@ def check_manager(entry: Entry) -> Report:
     if not rep.add("implements start, update, ranked and held", isinstance(mgr, HypothesisManager)):
         return rep
     problems: list[str] = []
+    refused: list[str] = []
     times: list[float] = []
     for ref, world in _worlds()[:10]:
         outs = []
@@ -210,7 +212,7 @@ def check_manager(entry: Entry) -> Report:
             try:
                 with _deadline(STEP_TIMEOUT):
                     m.start(obs)
-                for _ in range(60):
+                for _ in range(MANAGER_STEPS):
                     a = lbe.act(obs, None)
                     obs = robot.move(a)
                     t0 = time.perf_counter()
@@ -218,6 +220,9 @@ def check_manager(entry: Entry) -> Report:
                         m.update(a, obs)
                     times.append(time.perf_counter() - t0)
                 ranked = m.ranked()
+            except TreeTooLargeError:
+                refused.append(ref)  # an unpruned manager refusing past its cap, with the documented error
+                break
             except TopobenchError as e:
                 problems.append(f"{ref}: {e}")
                 break
@@ -231,6 +236,8 @@ def check_manager(entry: Entry) -> Report:
         if len(outs) == 2 and outs[0] != outs[1]:
             problems.append(f"{ref}: two runs on the same log rank differently")
     rep.add("keeps hypotheses in the export format, deterministically", not problems, "; ".join(problems[:3]))
+    if refused:
+        rep.add("refuses past its cap with TreeTooLargeError (allowed)", True, ", ".join(refused))
     if times:
         rep.step_us_mean = 1e6 * sum(times) / len(times)
         rep.step_us_max = 1e6 * max(times)

@@ -154,6 +154,51 @@ def infer(
         infer_table(out, res.to_json(10 if top is None else top))
 
 
+@app.command("list")
+def list_entries(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
+    """Every registered strategy, manager and suite with its plugin, version and options."""
+    from .reports import entries_table
+
+    reg = _registry()
+    rows = [e.describe() for e in reg.all()]
+    if as_json:
+        _emit_json({"entries": rows, "plugins": reg.plugins,
+                    "failures": [{"plugin": p, "reason": r} for p, r in reg.failures]})
+    else:
+        out.print(entries_table(rows))
+
+
+@app.command()
+def check(
+    name: str = typer.Argument(..., help="a strategy or manager name, or a plugin name (checks all its entries)"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Conformance check of a plugin's entries; exit 0 on pass, 1 on failure."""
+    from .check import run_checks
+    from .reports import print_check
+
+    reports = run_checks(name, _registry())
+    if as_json:
+        _emit_json({"ok": all(r.ok for r in reports), "reports": [r.to_json() for r in reports]})
+    else:
+        for r in reports:
+            print_check(out, r)
+    if not all(r.ok for r in reports):
+        raise typer.Exit(1)
+
+
+@app.command("new-plugin")
+def new_plugin_cmd(
+    name: str = typer.Argument(..., help="the plugin's name, e.g. my-walk (the package is topobench-my-walk)"),
+    directory: Path = typer.Option(Path("."), "--dir", help="where to create the package"),
+) -> None:
+    """Write a ready plugin package (pyproject, entry point, strategy, README, tests)."""
+    from .scaffold import new_plugin
+
+    root = new_plugin(name, directory)
+    out.print(f"created {root}; next: pip install -e {root} && topobench check {name}", markup=False)
+
+
 def main() -> None:
     try:
         app(standalone_mode=True)

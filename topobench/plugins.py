@@ -142,7 +142,7 @@ def load_registry(entry_points: Iterable[metadata.EntryPoint] | None = None) -> 
     reg.plugins = dict(versions)
     for kind in KINDS:
         hook = getattr(pm.hook, _HOOK_OF_KIND[kind])
-        for impl in reversed(hook.get_hookimpls()):  # registration order
+        for impl in hook.get_hookimpls():  # registration order: built-ins first
             plugin = impl.plugin_name
             staged = Registry()
 

@@ -49,3 +49,24 @@ def infer_table(console: Console, doc: dict[str, Any]) -> None:
         t.add_row(str(i + 1), str(h["vertices"]), str(h["pending"]), "yes" if h["closed"] else "no", theta,
                   f"{h['position'][0]}.{h['position'][1]}", edges if len(edges) < 120 else edges[:117] + "...")
     console.print(t)
+
+
+def entries_table(rows: list[dict[str, Any]]) -> Table:
+    t = Table(title="registered entries")
+    for col in ("kind", "name", "plugin", "version", "options", "description"):
+        t.add_column(col)
+    for r in rows:
+        props = r["options"].get("properties", {})
+        opts = ", ".join(f"{k}={v.get('default')!r}" for k, v in props.items()) or "-"
+        t.add_row(r["kind"], r["name"], r["plugin"], r["version"], opts, r["description"])
+    return t
+
+
+def print_check(console: Console, rep: Any) -> None:
+    head = "[green]PASS[/]" if rep.ok else "[red]FAIL[/]"
+    console.print(f"{head} {rep.kind} {rep.entry} (plugin {rep.plugin})")
+    for c in rep.checks:
+        mark = "[green]ok[/]  " if c.ok else "[red]FAIL[/]"
+        console.print(f"  {mark} {c.name}" + (f": {c.detail}" if c.detail else ""), highlight=False)
+    if rep.step_us_mean:
+        console.print(f"  time per step: mean {rep.step_us_mean:.1f} us, max {rep.step_us_max:.1f} us")
