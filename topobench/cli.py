@@ -22,8 +22,9 @@ from .errors import OptionError, TopobenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Exploration strategies for pure topological mapping, in competition.")
-out = Console(soft_wrap=True)
-err = Console(stderr=True, soft_wrap=True)
+# On a pipe rich would assume 80 columns and squash the tables; logs read better wide.
+out = Console(soft_wrap=True, width=None if sys.stdout.isatty() else 200)
+err = Console(stderr=True, soft_wrap=True, width=None if sys.stderr.isatty() else 200)
 
 
 def _registry() -> Any:
@@ -197,6 +198,74 @@ def new_plugin_cmd(
 
     root = new_plugin(name, directory)
     out.print(f"created {root}; next: pip install -e {root} && topobench check {name}", markup=False)
+
+
+@app.command()
+def compete(
+    competition: str = typer.Argument("standard", help="a shipped competition (standard, paper) or a .json file"),
+    executor: str = typer.Option("local", "--executor", help="local (process pool) or dask"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: a LocalCluster)"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials (default: one per core)"),
+    results: Optional[Path] = typer.Option(None, "--results", help="results file (default leaderboards/<name>.results.jsonl)"),
+    out_dir: Path = typer.Option(Path("leaderboards"), "--out", help="where the leaderboard .json and .md go"),
+    track: list[str] = typer.Option([], "--track", help="only these tracks (repeatable)"),
+    entry: list[str] = typer.Option([], "--entry", help="only these entries (repeatable)"),
+    force: bool = typer.Option(False, "--force", help="rerun trials already in the results file"),
+    record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
+    record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
+    as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
+) -> None:
+    """Run a competition: isolated trials, resumable results, leaderboard files."""
+    from .competitions import load_competition
+    from .harness.compete import compete as run_compete
+    from .leaderboard import rich_tables
+
+    reg = _registry()
+    comp = load_competition(competition)
+    res_path = results or out_dir / f"{comp.name}.results.jsonl"
+    log = err if as_json else out
+    on_record = None
+    if record is not None:
+        from .recording import CompetitionRecorder
+
+        on_record = CompetitionRecorder(record, record_only, reg)
+    outcome = run_compete(comp, reg, res_path, out_dir, log, executor, workers, scheduler, force, track or None,
+                          entry or None, on_record=on_record)
+    if as_json:
+        _emit_json(outcome.board)
+    else:
+        for t in rich_tables(outcome.board):
+            out.print(t)
+        if outcome.files:
+            out.print(f"wrote {outcome.files[0]} and {outcome.files[1]}; results in {res_path}", markup=False)
+
+
+@app.command("leaderboard")
+def leaderboard_cmd(
+    results: Path = typer.Argument(Path("leaderboards/standard.results.jsonl"), help="a results file"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help="also rewrite the .json and .md here"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Re-render a leaderboard from a results file without rerunning anything."""
+    from . import leaderboard as lb
+    from .harness.compete import meta_path
+    from .harness.store import ResultsStore
+
+    if not results.exists():
+        raise OptionError(f"results file {results} does not exist")
+    store = ResultsStore(results)
+    if not len(store):
+        raise OptionError(f"results file {results} holds no records")
+    mp = meta_path(results)
+    meta = json.loads(mp.read_text()) if mp.exists() else lb.environment()
+    doc = lb.build(store.values(), meta)
+    if out_dir is not None:
+        lb.write(doc, out_dir)
+    if as_json:
+        _emit_json(doc)
+    else:
+        for t in lb.rich_tables(doc):
+            out.print(t)
 
 
 def main() -> None:

@@ -56,6 +56,17 @@ class TrialOutcome:
     log: ObservationLog
     world_hash: str
     ranked: list[dict[str, Any]] = field(default_factory=list, repr=False)
+    traceback: str | None = None  #: the full traceback when a plugin raised
+
+
+def _fail(exc: BaseException, who: str) -> tuple[str, str, str]:
+    """(status, one-line reason, full traceback) for an exception a plugin raised."""
+    tb = "".join(traceback.format_exception(exc))
+    if isinstance(exc, MemoryError):
+        return "oom", f"{who} ran out of memory (MemoryError)", tb
+    if isinstance(exc, TopobenchError):
+        return "error", str(exc), tb
+    return "error", f"{who} raised {_one_line(exc)}", tb
 
 
 def trial_seeds(seed: int) -> tuple[int, np.random.Generator, np.random.Generator]:
@@ -96,23 +107,26 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
     robot = Robot(world, 0, feature_rng=noise_rng)
     obs = robot.observe()
     observations, actions = [obs], []
-    status, reason, halted = "ok", None, False
+    status, reason, tb, halted = "ok", None, None, False
     t0 = time.perf_counter()
+    try:
+        strategy.reset(strategy_seed)
+    except Exception as exc:  # noqa: BLE001 - a plugin's failure is the trial's result
+        status, reason, tb = _fail(exc, f"strategy {spec.strategy!r}")
     try:
         manager.start(obs)
     except Exception as exc:  # noqa: BLE001
-        status, reason = "error", f"manager {spec.manager!r} raised {_one_line(exc)}"
+        status, reason, tb = _fail(exc, f"manager {spec.manager!r}")
     belief = Belief(manager.ranked, lambda: manager.held)
     if observer is not None:
         observer.on_start(world, robot, manager)
-    limit = stop.limit
-    while status == "ok" and robot.steps < limit:
+    while status == "ok" and robot.steps < stop.limit:
         if stop.kind == "cover" and robot.covered:
             break
         try:
             raw = strategy.act(obs, belief)
         except Exception as exc:  # noqa: BLE001
-            status, reason = "error", f"strategy {spec.strategy!r} raised {_one_line(exc)}"
+            status, reason, tb = _fail(exc, f"strategy {spec.strategy!r}")
             break
         if raw is HALT:
             halted = True
@@ -128,13 +142,12 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
         try:
             manager.update(action, obs)
         except Exception as exc:  # noqa: BLE001
-            status, reason = "error", (str(exc) if isinstance(exc, TopobenchError)
-                                       else f"manager {spec.manager!r} raised {_one_line(exc)}")
+            status, reason, tb = _fail(exc, f"manager {spec.manager!r}")
             break
         belief.invalidate()
         if observer is not None:
             observer.on_step(robot.steps, action, obs, robot, manager)
-        if manager.status == "exhausted" and status == "ok":
+        if manager.status == "exhausted":
             status, reason = "exhausted", f"the hypothesis set died out at step {robot.steps}"
     goal_met = {"cover": robot.covered, "halt": halted, "steps": True}[stop.kind]
     ranked: list[dict[str, Any]] = []
@@ -154,4 +167,4 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
     if observer is not None:
         observer.on_end(result, robot, manager)
     log = ObservationLog.model_construct(observations=observations, actions=actions)
-    return TrialOutcome(result, log, whash, ranked)
+    return TrialOutcome(result, log, whash, ranked, tb)

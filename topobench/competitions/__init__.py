@@ -1,0 +1,100 @@
+"""Competitions: versioned pydantic files shipped in the package.
+
+A competition names its tracks; each track runs every registered entry of
+one kind against fixed suites, with everything else held fixed:
+
+* ``strategies`` — every registered strategy with the reference manager;
+* ``managers`` — every registered manager (default options) with one strategy
+  (LBE p = 0.99); memory matters most here.
+
+Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
+Trial seeds are common to all entries of a track (common random numbers): the
+seed of world ``i``, repeat ``k`` of suite ``s`` is drawn from
+``SeedSequence([competition seed, crc32(s), i, k])``.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from ..errors import OptionError
+from ..protocols import FeatureSettings, TrialSpec
+
+
+class SuitePlan(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    suite: str
+    worlds: int | None = Field(None, ge=1, description="the first K worlds (all when null)")
+    repeats: int = Field(1, ge=1, description="seeds per world")
+
+
+class Track(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: Literal["strategies", "managers", "halting"]
+    suites: list[SuitePlan]
+    strategy: str = "lbe"
+    strategy_options: dict[str, Any] = Field(default_factory=lambda: {"p": 0.99})
+    manager: str = "hma"
+    manager_options: dict[str, Any] = Field(default_factory=lambda: {"n": 100})
+    stop: str = "cover:20000"
+    features: FeatureSettings | None = None
+    exclude: list[str] = Field(default_factory=list, description="entry names left out of this track")
+
+
+class Competition(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str
+    version: str
+    description: str
+    seed: int = Field(ge=0)
+    time_limit_s: float = Field(120.0, gt=0)
+    memory_mb: int = Field(2048, ge=64)
+    tracks: list[Track]
+
+
+def trial_seed(base: int, suite: str, world: int, repeat: int) -> int:
+    ss = np.random.SeedSequence([base, zlib.crc32(suite.encode()), world, repeat])
+    return int(ss.generate_state(1)[0])
+
+
+def shipped_names() -> list[str]:
+    folder = resources.files(__package__)
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def load_competition(name_or_path: str) -> Competition:
+    p = Path(name_or_path)
+    if p.suffix == ".json" and p.is_file():
+        text, source = p.read_text(), str(p)
+    elif name_or_path in shipped_names():
+        text = resources.files(__package__).joinpath(f"{name_or_path}.json").read_text()
+        source = f"competition {name_or_path!r}"
+    else:
+        raise OptionError(f"unknown competition {name_or_path!r}; shipped: {', '.join(shipped_names())}, "
+                          "or give a .json file")
+    try:
+        return Competition.model_validate(json.loads(text))
+    except json.JSONDecodeError as exc:
+        raise OptionError(f"{source}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise OptionError(f"{source}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+
+
+class Task(BaseModel):
+    """One trial of a competition, with the identity its record is keyed by."""
+
+    model_config = ConfigDict(frozen=True)
+    key: str
+    ident: dict[str, Any]
+    spec: TrialSpec
+
+
+__all__ = ["Competition", "SuitePlan", "Task", "Track", "load_competition", "shipped_names", "trial_seed"]

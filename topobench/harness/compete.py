@@ -1,0 +1,106 @@
+"""``topobench compete``: plan, skip what is done, run the rest, append, rank.
+
+Resumable: every finished trial is appended to the results file at once
+(:mod:`.store`); a rerun skips keys it already has, so a killed competition
+loses at most the trials in flight and its resumed leaderboard equals an
+uninterrupted one (the leaderboard is built from the records of the planned
+trials only, sorted, with no timing in the ranking keys but median cover).
+``force=True`` reruns every planned trial.
+
+Progress: a live rich bar (done, failed, ETA) on a terminal; on a pipe, a
+plain line every 5% so logs stay readable.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from .. import leaderboard
+from ..competitions import Competition, Task
+from ..plugins import Registry
+from .executors import run_tasks
+from .isolation import Limits
+from .plan import plan
+from .store import ResultsStore
+
+FAILED = ("error", "timeout", "oom", "invalid")
+
+
+@dataclass
+class CompeteOutcome:
+    board: dict[str, Any]
+    ran: int
+    skipped: int
+    failed: int
+    files: tuple[Path, Path] | None
+
+
+def meta_path(results: Path) -> Path:
+    return results.with_name(results.name + ".meta.json")
+
+
+def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
+    return {"key": task.key, **task.ident, "result": result}
+
+
+def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | None, console: Console,
+            executor: str = "local", workers: int | None = None, scheduler: str | None = None,
+            force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
+            on_record: Callable[[Task, dict[str, Any]], None] | None = None) -> CompeteOutcome:
+    tasks = plan(comp, reg, tracks, entries)
+    store = ResultsStore(results)
+    if store.dropped_torn_line:
+        console.print(f"note: dropped a torn last line of {results} (an interrupted write)")
+    todo = [t for t in tasks if force or t.key not in store]
+    skipped = len(tasks) - len(todo)
+    limits = Limits(comp.time_limit_s, comp.memory_mb)
+    console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
+                  f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
+    failed = 0
+    if todo:
+        failed = _run(todo, store, limits, console, executor, workers, scheduler, on_record)
+    env = leaderboard.environment()
+    mp = meta_path(results)
+    mp.write_text(json.dumps(env, indent=1) + "\n")
+    records = [store.get(t.key) for t in tasks]
+    board = leaderboard.build([r for r in records if r is not None], env)
+    files = leaderboard.write(board, out_dir) if out_dir is not None else None
+    return CompeteOutcome(board, len(todo), skipped, failed, files)
+
+
+def _run(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
+         workers: int | None, scheduler: str | None,
+         on_record: Callable[[Task, dict[str, Any]], None] | None) -> int:
+    failed = 0
+    t0 = time.monotonic()
+    stream = run_tasks(executor, todo, limits, workers, scheduler)
+    if console.is_terminal:
+        cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
+                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
+        with Progress(*cols, console=console, transient=False) as bar:
+            job = bar.add_task("trials", total=len(todo), failed=0)
+            for task, result in stream:
+                store.append(record_of(task, result))
+                failed += result["status"] in FAILED
+                if on_record:
+                    on_record(task, result)
+                bar.update(job, advance=1, failed=failed)
+    else:
+        every = max(1, len(todo) // 20)
+        for k, (task, result) in enumerate(stream, 1):
+            store.append(record_of(task, result))
+            failed += result["status"] in FAILED
+            if on_record:
+                on_record(task, result)
+            if k % every == 0 or k == len(todo):
+                el = time.monotonic() - t0
+                eta = el / k * (len(todo) - k)
+                console.print(f"trials {k}/{len(todo)} done, {failed} failed, {el:.0f} s elapsed, ETA {eta:.0f} s")
+    return failed

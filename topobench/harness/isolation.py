@@ -1,0 +1,145 @@
+"""Running one trial in its own process, under a wall-time and a memory limit.
+
+Each trial is a fresh process forked from a *forkserver* (multiprocessing's
+``forkserver`` context) that has preloaded topobench, the plugins and the
+compiled kernels (:mod:`.warm`): isolation costs a fork, not an interpreter
+start.  The forkserver is single-threaded, so forking is safe even when the
+caller is a thread of a progress-bar process or of a Dask worker.
+
+Inside the trial process:
+
+* the address space is capped at its size at start plus ``memory_mb``
+  (``RLIMIT_AS``), so a memory-hungry plugin hits ``MemoryError`` -> status
+  ``oom`` (a process the kernel kills with SIGKILL is also reported ``oom``);
+* stderr goes to a temporary file whose tail is attached to failed trials;
+* peak resident memory is measured there (``ru_maxrss``), not in the parent.
+
+The parent waits at most ``time_limit_s`` for the result, then kills the
+process: status ``timeout``.  Nothing a plugin does in the trial process can
+take the caller down.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import resource
+import signal
+import sys
+import tempfile
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+from ..protocols import TrialResult, TrialSpec
+
+STDERR_TAIL = 2000
+_CTX: Any = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    time_limit_s: float = 120.0
+    memory_mb: int = 2048
+
+
+def _context() -> Any:
+    global _CTX
+    if _CTX is None:
+        _CTX = mp.get_context("forkserver")
+        _CTX.set_forkserver_preload(["topobench.harness.warm"])
+    return _CTX
+
+
+def _vm_size() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str) -> None:
+    fd = os.open(err_path, os.O_WRONLY | os.O_TRUNC)
+    os.dup2(fd, 2)
+    sys.stderr = os.fdopen(2, "w", buffering=1)
+    payload: dict[str, Any]
+    try:
+        limit = _vm_size() + memory_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        from .trial import run_trial
+
+        outcome = run_trial(TrialSpec.model_validate_json(spec_json))
+        if outcome.traceback:
+            sys.stderr.write(outcome.traceback)
+        payload = outcome.result.model_dump(mode="json")
+    except MemoryError:
+        payload = TrialResult(status="oom", reason="the trial ran out of memory (MemoryError)").model_dump()
+    except BaseException as exc:  # noqa: BLE001 - report anything as the trial's error
+        traceback.print_exc()
+        line = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        payload = TrialResult(status="error", reason=f"trial failed: {line}").model_dump()
+    payload["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    sys.stderr.flush()
+    conn.send(payload)
+    conn.close()
+
+
+def _tail(path: str) -> str | None:
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - STDERR_TAIL))
+            text = f.read().decode("utf-8", "replace").strip()
+    except OSError:
+        return None
+    return text or None
+
+
+def run_isolated(spec: TrialSpec, limits: Limits = Limits()) -> dict[str, Any]:
+    """The trial's result as a dict (TrialResult fields plus ``peak_rss``)."""
+    ctx = _context()
+    recv, send = ctx.Pipe(duplex=False)
+    fd, err_path = tempfile.mkstemp(prefix="topobench-trial-", suffix=".stderr")
+    os.close(fd)
+    proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path), daemon=True)
+    try:
+        proc.start()
+        send.close()
+        payload: dict[str, Any] | None = None
+        if recv.poll(limits.time_limit_s):
+            try:
+                payload = recv.recv()
+            except EOFError:
+                payload = None
+            proc.join(10)
+        else:
+            proc.kill()
+            proc.join()
+            payload = TrialResult(status="timeout", reason=f"no result within the {limits.time_limit_s:g} s "
+                                  "wall-time limit; the trial process was killed").model_dump()
+        if payload is None:
+            proc.join()
+            code = proc.exitcode
+            if code is not None and code < 0 and -code == signal.SIGKILL:
+                payload = TrialResult(status="oom", reason="the trial process was killed by SIGKILL "
+                                      "(the kernel's out-of-memory killer)").model_dump()
+            else:
+                payload = TrialResult(status="error", reason=f"the trial process died (exit code {code}) "
+                                      "before reporting").model_dump()
+        if payload["status"] not in ("ok", "exhausted"):
+            payload["stderr_tail"] = _tail(err_path)
+        payload.setdefault("peak_rss", None)
+        return payload
+    finally:
+        recv.close()
+        if proc.is_alive():
+            proc.kill()
+        try:
+            os.unlink(err_path)
+        except OSError:
+            pass
