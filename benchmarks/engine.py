@@ -16,19 +16,18 @@ from __future__ import annotations
 import argparse
 import time
 
-from topobench.harness.trial import run_trial
+from topobench.harness.trial import record_walk, run_trial
 from topobench.mapping.managers import replay
 from topobench.mapping.policy import Policy
 from topobench.protocols import TrialSpec
 
 
 def log_of(world: str, seed: int, features=None):
-    """The walk to edge coverage, recorded with a manager that never dies out
-    (the walk does not depend on the manager: LBE ignores its belief)."""
-    spec = TrialSpec(world=world, strategy="lbe", strategy_options={"p": 0.99}, manager="hma",
-                     manager_options={"n": 1, "recover": True, "engine": "fast"}, stop="cover", seed=seed,
+    """The trial's walk to edge coverage (LBE ignores its belief, so the walk
+    is the same whatever manager runs)."""
+    spec = TrialSpec(world=world, strategy="lbe", strategy_options={"p": 0.99}, stop="cover", seed=seed,
                      features=features)
-    return run_trial(spec).log
+    return record_walk(spec)
 
 
 def timed(policy: Policy, engine: str, log) -> tuple[float, object]:
@@ -39,13 +38,13 @@ def timed(policy: Policy, engine: str, log) -> tuple[float, object]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--worlds", type=int, default=2)
+    ap.add_argument("--worlds", type=int, default=2, help="paper-50-1.2 worlds for the speed ratio")
     args = ap.parse_args()
     pol = Policy(n=1000)
     timed(pol, "fast", log_of("ci-tiny:0", 0))  # compile / load the numba cache outside the timing
     t_ref = t_fast = 0.0
     steps = 0
-    for i in range(args.worlds):
+    for i in range(1, 1 + args.worlds):  # world 0's walk is ~9000 steps: ~10 min in the reference engine
         log = log_of(f"paper-50-1.2:{i}", i)
         steps += len(log.actions)
         tf, ef = timed(pol, "fast", log)
@@ -59,21 +58,44 @@ def main() -> None:
               f"{ef.export(1)[0]['vertices']} vertices")
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
-    # With omega = 2 most 30-node feature runs die out long before coverage (see the
-    # closing note of issue 3), which would flatter the timing; omega is raised so
-    # that every level holds the full N = 100 and the walk runs to edge coverage.
+    # Features.  With omega = 2 (and even with no pruning) a 30-node feature run
+    # usually dies out long before coverage, so "seconds per trial as run" flatters
+    # the engine.  Measured instead: the cost of a step while the full N = 100 is
+    # held, projected over the median walk to edge coverage.
+    from topobench.mapping.managers import TreeManager
+
     feat = {"sigma": 8.0, "m": 4}
-    fpol = Policy(n=100, use_features=True, omega=1e9)
-    walls = []
+    full_steps = 0
+    full_time = 0.0
+    lengths = []
+    as_run = []
     for i in range(5):
         log = log_of(f"paper-30-1.6:{i}", i, feat)
-        t, eng = timed(fpol, "fast", log)
-        walls.append(t)
-        print(f"   paper-30-1.6:{i} features sigma=8: {len(log.actions)} steps to coverage, {len(eng)} held at the "
-              f"end, {t:.2f} s")
-    print(f"2. features on, 30 nodes, sigma 8, N=100, to edge coverage: {sum(walls) / len(walls):.2f} s per trial "
-          "(goal <= 2 s)")
-    print(f"3. bytes per held hypothesis at 50 vertices: {per_hyp:.0f} (goal <= 1024)")
+        lengths.append(len(log.actions))
+        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
+        t0 = time.perf_counter()
+        mgr.start(log.observations[0])
+        for a, o in zip(log.actions, log.observations[1:]):
+            held = mgr.held
+            t1 = time.perf_counter()
+            mgr.update(a, o)
+            if held == 100:
+                full_time += time.perf_counter() - t1
+                full_steps += 1
+            if mgr.status == "exhausted":
+                break
+        as_run.append(time.perf_counter() - t0)
+        print(f"   paper-30-1.6:{i} features sigma=8 omega=2: walk to coverage {len(log.actions)} steps; the set "
+              f"{'died out at step ' + str(mgr.exhausted_step) if mgr.exhausted_step else 'survived'}; "
+              f"{as_run[-1]:.2f} s as run")
+    per_step = full_time / max(1, full_steps)
+    med = sorted(lengths)[len(lengths) // 2]
+    print(f"2. features on, 30 nodes, sigma 8, N=100: {1e3 * per_step:.3f} ms per step with 100 held "
+          f"({full_steps} such steps); projected over the median walk to coverage ({med} steps): "
+          f"{per_step * med:.2f} s per trial (goal <= 2 s); {sum(as_run) / len(as_run):.2f} s per trial as run")
+    row = lambda v, d: v * d * 2 + v + 2 * (d + 1) + 16  # noqa: E731  part int16, deg int8, tpd int16, 4 int32
+    print(f"3. bytes per held hypothesis: {per_hyp:.0f} measured at the end of the last 50-vertex run (rows are as "
+          f"wide as the widest model held); a row at 50 vertices of degree <= 8: {row(51, 8)} (goal <= 1024)")
 
 
 if __name__ == "__main__":

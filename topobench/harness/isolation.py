@@ -11,7 +11,8 @@ Inside the trial process:
 * the address space is capped at its size at start plus ``memory_mb``
   (``RLIMIT_AS``), so a memory-hungry plugin hits ``MemoryError`` -> status
   ``oom`` (a process the kernel kills with SIGKILL is also reported ``oom``);
-* stderr goes to a temporary file whose tail is attached to failed trials;
+* stdout and stderr go to a temporary file whose tail is attached to failed
+  trials (``stderr_tail``);
 * peak resident memory is measured there (``ru_maxrss``), not in the parent.
 
 The parent waits at most ``time_limit_s`` for the result, then kills the
@@ -64,7 +65,9 @@ def _vm_size() -> int:
 
 def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str) -> None:
     fd = os.open(err_path, os.O_WRONLY | os.O_TRUNC)
+    os.dup2(fd, 1)  # a plugin's prints go with its stderr: both are in the tail
     os.dup2(fd, 2)
+    sys.stdout = os.fdopen(1, "w", buffering=1)
     sys.stderr = os.fdopen(2, "w", buffering=1)
     payload: dict[str, Any]
     try:

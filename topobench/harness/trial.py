@@ -28,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ..belief import Belief
+from ..belief import EMPTY_BELIEF, Belief
 from ..errors import InvalidActionError, TopobenchError
 from ..plugins import Registry, registry
 from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
@@ -168,3 +168,30 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
         observer.on_end(result, robot, manager)
     log = ObservationLog.model_construct(observations=observations, actions=actions)
     return TrialOutcome(result, log, whash, ranked, tb)
+
+
+def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
+    """The observation log of the trial's walk alone, with no manager running
+    (the strategy sees an empty belief).  Benchmarks and experiments use it to
+    replay one walk through several managers or engines."""
+    reg = reg or registry()
+    parse_stop(spec.stop)
+    world, _ = resolve_world(spec.world, reg)
+    strategy = reg.get("strategy", spec.strategy).create(spec.strategy_options)
+    stop = parse_stop(spec.stop)
+    strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
+    if spec.features is not None:
+        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
+    robot = Robot(world, 0, feature_rng=noise_rng)
+    strategy.reset(strategy_seed)
+    obs = robot.observe()
+    observations, actions = [obs], []
+    while robot.steps < stop.limit and not (stop.kind == "cover" and robot.covered):
+        raw = strategy.act(obs, EMPTY_BELIEF)
+        if raw is HALT:
+            break
+        a = check_action(raw, obs.degree)
+        obs = robot.move(a)
+        actions.append(a)
+        observations.append(obs)
+    return ObservationLog.model_construct(observations=observations, actions=actions)

@@ -108,6 +108,15 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair):
 
 
 @njit(cache=True)
+def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x):
+    """Remember a candidate block's new dispersions so pass 3 copies them
+    instead of recomputing them (the same numbers, bit for bit)."""
+    b_lam[b] = newlam[0]
+    for j in range(x):
+        b_pair[b, j] = newpair[j]
+
+
+@njit(cache=True)
 def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
     mn = np.inf
     for j in range(n):
@@ -119,7 +128,7 @@ def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
 @njit(cache=True)
 def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
                   cnt, fsum, fout, lam, plam, f, w1, w2, omega,
-                  b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight):
+                  b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair):
     """Pass 1: score every candidate of every parent as blocks; returns the block count."""
     H = nv.shape[0]
     vmax = deg.shape[1]
@@ -139,7 +148,11 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
                 continue
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
-            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair) if use_feat else 1.0
+            if use_feat:
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair)
+                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
+            else:
+                b_theta[nb] = 1.0
             nb += 1
             continue
         if use_feat:
@@ -154,6 +167,7 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair)
+                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
             c = tpd[h, d] if d < tpd.shape[1] else 0
@@ -175,7 +189,11 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
                 nb += 1
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
-        b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, x, f, newlam, newpair) if use_feat else 1.0
+        if use_feat:
+            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, x, f, newlam, newpair)
+            _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
+        else:
+            b_theta[nb] = 1.0
         nb += 1
     for b in range(nb):
         wt = w1 / b_x[b] + w2 / (b_y[b] + 1)
@@ -220,8 +238,9 @@ def _copy_row(src_h, dst_h, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt
               o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
     o_nv[dst_h] = nv[src_h]; o_npend[dst_h] = npend[src_h]
     o_posv[dst_h] = posv[src_h]; o_posr[dst_h] = posr[src_h]
-    o_deg[dst_h] = deg[src_h]
-    o_part[dst_h] = part[src_h]
+    vc = min(o_deg.shape[1], deg.shape[1])
+    o_deg[dst_h, :vc] = deg[src_h, :vc]
+    o_part[dst_h, :vc] = part[src_h, :vc]
     o_tpd[dst_h] = tpd[src_h]
     if use_feat:
         k = nv[src_h]
@@ -234,32 +253,26 @@ def _copy_row(src_h, dst_h, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt
 
 
 @njit(cache=True)
-def _assign_features(h, w, f, th, o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
-    """Add observation ``f`` to vertex ``w`` of output row ``h`` and refresh the cached dispersions."""
+def _assign_features(h, w, f, th, lam_w, pair_w, o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
+    """Add observation ``f`` to vertex ``w`` of output row ``h``; its new dispersions
+    ``lam_w`` and ``pair_w[j]`` were computed in pass 1."""
     m = f.shape[0]
     o_cnt[h, w] += 1
     for a in range(m):
         o_fsum[h, w, a] += f[a]
         for b in range(m):
             o_fout[h, w, a, b] += f[a] * f[b]
-    o_lam[h, w] = dispersion(o_cnt[h, w], o_fsum[h, w], o_fout[h, w])
-    su = np.empty(m)
-    Su = np.empty((m, m))
+    o_lam[h, w] = lam_w
     for j in range(o_nv[h]):
         if j == w:
             continue
-        for a in range(m):
-            su[a] = o_fsum[h, w, a] + o_fsum[h, j, a]
-            for b in range(m):
-                Su[a, b] = o_fout[h, w, a, b] + o_fout[h, j, a, b]
-        val = dispersion(o_cnt[h, w] + o_cnt[h, j], su, Su)
-        o_plam[h, w, j] = val
-        o_plam[h, j, w] = val
+        o_plam[h, w, j] = pair_w[j]
+        o_plam[h, j, w] = pair_w[j]
     o_theta[h] = th
 
 
 @njit(cache=True)
-def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, r, d, multigraph, use_feat, f,
+def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, multigraph, use_feat, f,
                  nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta,
                  o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
     """Pass 3: write the kept candidates, in rank order, into the output rows."""
@@ -279,7 +292,7 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, r, d, multig
                       o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
             o_posv[out] = b_w[b]; o_posr[out] = b_s[b]
             if use_feat:
-                _assign_features(out, b_w[b], f, b_theta[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
+                _assign_features(out, b_w[b], f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
             out += 1
         elif kind == NEW:
             _copy_row(h, out, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt, fsum, fout, lam, plam, theta,
@@ -299,7 +312,7 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, r, d, multig
                 o_cnt[out, x] = 0
                 o_fsum[out, x] = 0.0
                 o_fout[out, x] = 0.0
-                _assign_features(out, x, f, b_theta[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
+                _assign_features(out, x, f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
             out += 1
         else:
             w_lo = 0
@@ -329,7 +342,7 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, r, d, multig
                     o_tpd[out, d] -= 1
                     o_posv[out] = w; o_posr[out] = s
                     if use_feat:
-                        _assign_features(out, w, f, b_theta[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
+                        _assign_features(out, w, f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
                     out += 1
                     k -= 1
     return out
@@ -436,10 +449,12 @@ class FastEngine:
         b_y = np.empty(maxb, np.int64)
         b_theta = np.empty(maxb)
         b_weight = np.empty(maxb)
+        b_lam = np.empty(maxb if use_feat else 1)
+        b_pair = np.empty((maxb, st.vcap + 1) if use_feat else (1, 1))
         fv = np.zeros(max(st.m, 1)) if f is None or not use_feat else np.asarray(f, dtype=float)
         nb = _count_blocks(st.nv, st.npend, st.posv, st.posr, st.deg, st.part, st.tpd, r, d, pol.multigraph,
                            use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega,
-                           b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight)
+                           b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
         n_cand = int(b_count[:nb].sum())
         order, take, total = _select(nb, b_x, b_count, b_weight, pol.keep, pol.n, pol.gamma, pol.c)
         if pol.keep in (KEEP_ALL, KEEP_DST) and total > pol.cap:
@@ -447,8 +462,14 @@ class FastEngine:
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
                 "raise cap or use the hma manager with a bounded n"
             )
-        out = Store(int(total), st.vcap, st.dcap, st.m)
-        written = _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, r, d, pol.multigraph, use_feat, fv,
+        # Rows are as wide as the largest kept model plus one vertex (room for the
+        # next step's new vertex), so memory per hypothesis tracks the models held,
+        # not the largest model ever seen.
+        kept = take[:nb] > 0
+        vcap = int(b_x[:nb][kept].max()) + 1 if total else st.vcap
+        out = Store(int(total), vcap, st.dcap, st.m)
+        written = _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, pol.multigraph,
+                               use_feat, fv,
                                *st.arrays(), *out.arrays())
         assert written == total, (written, total)
         self.store = out
