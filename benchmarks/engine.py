@@ -43,6 +43,7 @@ def main() -> None:
     pol = Policy(n=1000)
     timed(pol, "fast", log_of("ci-tiny:0", 0))  # compile / load the numba cache outside the timing
     t_ref = t_fast = 0.0
+    per_hyp = float("nan")
     steps = 0
     for i in range(1, 1 + args.worlds):  # world 0's walk is ~9000 steps: ~10 min in the reference engine
         log = log_of(f"paper-50-1.2:{i}", i)
@@ -52,10 +53,13 @@ def main() -> None:
         assert ef.export() == er.export(), "engines disagree"
         t_fast += tf
         t_ref += tr
-        per_hyp = ef.nbytes() / max(1, len(ef))
+        top = ef.export(1)
+        if top:
+            per_hyp = ef.nbytes() / len(ef)
         print(f"paper-50-1.2:{i}: {len(log.actions)} steps; reference {tr:.2f} s, fast {tf:.3f} s, "
-              f"ratio {tr / tf:.1f}x; {len(ef)} held, {per_hyp:.0f} bytes/hypothesis at "
-              f"{ef.export(1)[0]['vertices']} vertices")
+              f"ratio {tr / tf:.1f}x; {len(ef)} held at the end"
+              + (f", {ef.nbytes() / len(ef):.0f} bytes/hypothesis, top model {top[0]['vertices']} vertices"
+                 if top else " (the set died out)"))
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
     # Features.  With omega = 2 (and even with no pruning) a 30-node feature run
@@ -88,10 +92,24 @@ def main() -> None:
         print(f"   paper-30-1.6:{i} features sigma=8 omega=2: walk to coverage {len(log.actions)} steps; the set "
               f"{'died out at step ' + str(mgr.exhausted_step) if mgr.exhausted_step else 'survived'}; "
               f"{as_run[-1]:.2f} s as run")
+    # where the set survives: 10-node worlds (the paper's Fig. 17 setting), N = 100
+    for i in range(5):
+        log = log_of(f"paper-10-1.6:{i}", i, feat)
+        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
+        mgr.start(log.observations[0])
+        for a, o in zip(log.actions, log.observations[1:]):
+            held = mgr.held
+            t1 = time.perf_counter()
+            mgr.update(a, o)
+            if held == 100:
+                full_time += time.perf_counter() - t1
+                full_steps += 1
+            if mgr.status == "exhausted":
+                break
     per_step = full_time / max(1, full_steps)
     med = sorted(lengths)[len(lengths) // 2]
     print(f"2. features on, 30 nodes, sigma 8, N=100: {1e3 * per_step:.3f} ms per step with 100 held "
-          f"({full_steps} such steps); projected over the median walk to coverage ({med} steps): "
+          f"({full_steps} such steps, mostly on paper-10-1.6); projected over the median walk to coverage ({med} steps): "
           f"{per_step * med:.2f} s per trial (goal <= 2 s); {sum(as_run) / len(as_run):.2f} s per trial as run")
     row = lambda v, d: v * d * 2 + v + 2 * (d + 1) + 16  # noqa: E731  part int16, deg int8, tpd int16, 4 int32
     print(f"3. bytes per held hypothesis: {per_hyp:.0f} measured at the end of the last 50-vertex run (rows are as "

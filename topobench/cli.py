@@ -118,7 +118,9 @@ def run(
     if record is not None:
         from .recording import TrialRecorder
 
-        observer = TrialRecorder(record, recording_id=f"run-{world}-{strategy}-{seed}", top_k=record_top)
+        from .recording import recording_id
+
+        observer = TrialRecorder(record, recording_id=recording_id(spec.model_dump_json()), top_k=record_top)
     outcome = run_trial(spec, reg, observer=observer)
     if save_log is not None:
         write_log(outcome.log, save_log)
@@ -213,6 +215,7 @@ def compete(
     force: bool = typer.Option(False, "--force", help="rerun trials already in the results file"),
     record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
     record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
+    record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in each recording"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
     """Run a competition: isolated trials, resumable results, leaderboard files."""
@@ -224,13 +227,11 @@ def compete(
     comp = load_competition(competition)
     res_path = results or out_dir / f"{comp.name}.results.jsonl"
     log = err if as_json else out
-    on_record = None
-    if record is not None:
-        from .recording import CompetitionRecorder
+    from .harness.compete import RecordPlan
 
-        on_record = CompetitionRecorder(record, record_only, reg)
+    plan = RecordPlan.parse(record, record_only, record_top) if record is not None else None
     outcome = run_compete(comp, reg, res_path, out_dir, log, executor, workers, scheduler, force, track or None,
-                          entry or None, on_record=on_record)
+                          entry or None, record=plan)
     if as_json:
         _emit_json(outcome.board)
     else:

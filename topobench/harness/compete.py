@@ -17,7 +17,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -31,6 +31,47 @@ from .plan import plan
 from .store import ResultsStore
 
 FAILED = ("error", "timeout", "oom", "invalid")
+
+
+@dataclass(frozen=True)
+class RecordPlan:
+    """``--record DIR --record-only failed|sample:K|all``.
+
+    ``all`` and ``sample:K`` (the K trials with the smallest keys: a fixed,
+    unbiased choice) are recorded as they run; ``failed`` re-runs each failed
+    trial once more, isolated the same way and recording — trials are
+    deterministic, so the recording shows the same failure — and the re-run's
+    result is not stored.
+    """
+
+    folder: Path
+    mode: str
+    top_k: int = 3
+
+    @staticmethod
+    def parse(folder: Path, mode: str, top_k: int = 3) -> "RecordPlan":
+        kind, _, k = mode.partition(":")
+        if kind not in ("failed", "all", "sample") or (kind == "sample") != bool(k) or (k and not k.isdigit()):
+            from ..errors import OptionError
+
+            raise OptionError(f"--record-only {mode!r}: use failed, sample:K or all")
+        return RecordPlan(folder, mode, top_k)
+
+    def path(self, task: Task) -> tuple[str, str, int]:
+        from ..recording import recording_id
+
+        i = task.ident
+        name = f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{task.key[:10]}.rrd"
+        return (str(self.folder / name), recording_id(task.key), self.top_k)
+
+    def upfront(self, tasks: list[Task]) -> dict[str, tuple[str, str, int]]:
+        if self.mode == "all":
+            chosen = tasks
+        elif self.mode.startswith("sample:"):
+            chosen = sorted(tasks, key=lambda t: t.key)[: int(self.mode.split(":")[1])]
+        else:
+            chosen = []
+        return {t.key: self.path(t) for t in chosen}
 
 
 @dataclass
@@ -53,7 +94,7 @@ def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
 def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | None, console: Console,
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
-            on_record: Callable[[Task, dict[str, Any]], None] | None = None) -> CompeteOutcome:
+            record: RecordPlan | None = None) -> CompeteOutcome:
     tasks = plan(comp, reg, tracks, entries)
     store = ResultsStore(results)
     if store.dropped_torn_line:
@@ -64,8 +105,15 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
+    records = record.upfront(todo) if record else {}
     if todo:
-        failed = _run(todo, store, limits, console, executor, workers, scheduler, on_record)
+        failed = _run(todo, store, limits, console, executor, workers, scheduler, records)
+    if record is not None and record.mode == "failed":
+        bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
+        if bad:
+            console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
+            for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}):
+                pass
     env = leaderboard.environment()
     mp = meta_path(results)
     mp.write_text(json.dumps(env, indent=1) + "\n")
@@ -76,11 +124,10 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
 
 
 def _run(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
-         workers: int | None, scheduler: str | None,
-         on_record: Callable[[Task, dict[str, Any]], None] | None) -> int:
+         workers: int | None, scheduler: str | None, records: dict[str, Any]) -> int:
     failed = 0
     t0 = time.monotonic()
-    stream = run_tasks(executor, todo, limits, workers, scheduler)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, records)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
@@ -89,16 +136,12 @@ def _run(todo: list[Task], store: ResultsStore, limits: Limits, console: Console
             for task, result in stream:
                 store.append(record_of(task, result))
                 failed += result["status"] in FAILED
-                if on_record:
-                    on_record(task, result)
                 bar.update(job, advance=1, failed=failed)
     else:
         every = max(1, len(todo) // 20)
         for k, (task, result) in enumerate(stream, 1):
             store.append(record_of(task, result))
             failed += result["status"] in FAILED
-            if on_record:
-                on_record(task, result)
             if k % every == 0 or k == len(todo):
                 el = time.monotonic() - t0
                 eta = el / k * (len(todo) - k)

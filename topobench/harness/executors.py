@@ -32,7 +32,10 @@ def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int) -> dict[str, Any]:
+Record = tuple[str, str, int] | None
+
+
+def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Record = None) -> dict[str, Any]:
     """The task a Dask worker runs (importable by name, as Dask requires).
 
     Dask starts its worker processes as daemons, and multiprocessing refuses
@@ -48,12 +51,13 @@ def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int) -> dict[str,
     if proc.daemon:
         proc._config["daemon"] = False  # type: ignore[attr-defined]
 
-    return run_isolated(TrialSpec.model_validate_json(spec_json), Limits(time_limit_s, memory_mb))
+    return run_isolated(TrialSpec.model_validate_json(spec_json), Limits(time_limit_s, memory_mb), record)
 
 
-def run_local(tasks: Sequence[Task], limits: Limits, workers: int) -> Iterator[tuple[Task, dict[str, Any]]]:
+def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record]
+              ) -> Iterator[tuple[Task, dict[str, Any]]]:
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {pool.submit(run_isolated, t.spec, limits): t for t in tasks}
+        futs = {pool.submit(run_isolated, t.spec, limits, records.get(t.key)): t for t in tasks}
         try:
             for f in as_completed(futs):
                 yield futs[f], f.result()
@@ -62,8 +66,8 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int) -> Iterator[t
                 f.cancel()
 
 
-def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None
-             ) -> Iterator[tuple[Task, dict[str, Any]]]:
+def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None,
+             records: dict[str, Record]) -> Iterator[tuple[Task, dict[str, Any]]]:
     try:
         from distributed import Client, LocalCluster, as_completed as dask_completed
     except ImportError:
@@ -77,7 +81,8 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
         client = Client(cluster)
     try:
         futs = client.map(dask_trial, [t.spec.model_dump_json() for t in tasks],
-                          [limits.time_limit_s] * len(tasks), [limits.memory_mb] * len(tasks), pure=False)
+                          [limits.time_limit_s] * len(tasks), [limits.memory_mb] * len(tasks),
+                          [records.get(t.key) for t in tasks], pure=False)
         index = {f.key: t for f, t in zip(futs, tasks)}
         for f in dask_completed(futs):
             yield index[f.key], f.result()
@@ -88,10 +93,13 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
 
 
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
-              scheduler: str | None = None) -> Iterator[tuple[Task, dict[str, Any]]]:
+              scheduler: str | None = None, records: dict[str, Record] | None = None
+              ) -> Iterator[tuple[Task, dict[str, Any]]]:
+    """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial."""
     workers = workers or default_workers()
+    records = records or {}
     if executor == "local":
-        return run_local(tasks, limits, workers)
+        return run_local(tasks, limits, workers, records)
     if executor == "dask":
-        return run_dask(tasks, limits, workers, scheduler)
+        return run_dask(tasks, limits, workers, scheduler, records)
     raise OptionError(f"unknown executor {executor!r}; use one of: {', '.join(EXECUTORS)}")

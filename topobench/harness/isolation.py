@@ -63,7 +63,7 @@ def _vm_size() -> int:
     return 0
 
 
-def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str) -> None:
+def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tuple[str, str, int] | None) -> None:
     fd = os.open(err_path, os.O_WRONLY | os.O_TRUNC)
     os.dup2(fd, 1)  # a plugin's prints go with its stderr: both are in the tail
     os.dup2(fd, 2)
@@ -75,7 +75,12 @@ def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str) -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
         from .trial import run_trial
 
-        outcome = run_trial(TrialSpec.model_validate_json(spec_json))
+        observer = None
+        if record is not None:
+            from ..recording import TrialRecorder
+
+            observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
+        outcome = run_trial(TrialSpec.model_validate_json(spec_json), observer=observer)
         if outcome.traceback:
             sys.stderr.write(outcome.traceback)
         payload = outcome.result.model_dump(mode="json")
@@ -103,13 +108,15 @@ def _tail(path: str) -> str | None:
     return text or None
 
 
-def run_isolated(spec: TrialSpec, limits: Limits = Limits()) -> dict[str, Any]:
-    """The trial's result as a dict (TrialResult fields plus ``peak_rss``)."""
+def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, str, int] | None = None
+                 ) -> dict[str, Any]:
+    """The trial's result as a dict (TrialResult fields plus ``peak_rss``).
+    ``record = (path, recording id, top k)`` writes a rerun recording of it."""
     ctx = _context()
     recv, send = ctx.Pipe(duplex=False)
     fd, err_path = tempfile.mkstemp(prefix="topobench-trial-", suffix=".stderr")
     os.close(fd)
-    proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path), daemon=True)
+    proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path, record), daemon=True)
     try:
         proc.start()
         send.close()

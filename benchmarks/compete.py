@@ -1,0 +1,55 @@
+"""Competition throughput (issue 5): wall time of ``compete standard``, and the
+local pool vs Dask with 1 and 2 workers on the same trials.
+
+Each configuration runs the whole standard competition into a fresh results
+file (nothing skipped).  Prints trials per second and ratios measured in this
+one run.  Run: ``python benchmarks/compete.py [--limit K]`` (K: only the first
+K trials of the plan, for a quicker look).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from topobench.competitions import load_competition
+from topobench.harness.executors import run_tasks
+from topobench.harness.isolation import Limits
+from topobench.harness.plan import plan
+from topobench.harness.store import ResultsStore
+from topobench.harness.compete import record_of
+from topobench.plugins import registry
+
+
+def run(executor: str, workers: int, tasks, limits: Limits) -> float:
+    with tempfile.TemporaryDirectory() as d:
+        store = ResultsStore(Path(d) / "r.jsonl")
+        t0 = time.perf_counter()
+        for task, result in run_tasks(executor, tasks, limits, workers):
+            store.append(record_of(task, result))
+        return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--limit", type=int, default=None)
+    args = ap.parse_args()
+    comp = load_competition("standard")
+    tasks = plan(comp, registry())[: args.limit]
+    limits = Limits(comp.time_limit_s, comp.memory_mb)
+    print(f"standard competition: {len(tasks)} trials")
+    times = {}
+    for executor, workers in [("local", 2), ("local", 1), ("dask", 1), ("dask", 2)]:
+        times[(executor, workers)] = t = run(executor, workers, tasks, limits)
+        print(f"  {executor:5} {workers} worker(s): {t:6.1f} s, {len(tasks) / t:5.2f} trials/s", flush=True)
+    base = times[("local", 2)]
+    print(f"compete standard wall time, local pool, 2 workers: {base:.1f} s (goal <= 180 s)")
+    print(f"local 2 vs 1 worker: {times[('local', 1)] / base:.2f}x; dask 2 vs 1: "
+          f"{times[('dask', 1)] / times[('dask', 2)]:.2f}x")
+    print(f"dask 2 workers vs local 2 workers: {times[('dask', 2)] / base:.2f}x the time (goal within 1.10)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""Rerun recordings of trials (``run --record``, ``compete --record``).
+
+One ``.rrd`` file per trial, written through its own
+``rerun.RecordingStream`` (application id ``topobench``, recording id derived
+from the trial's key): no global stream, no viewer spawned, safe when several
+processes record at once.  On the ``step`` sequence timeline:
+
+* ``/world`` — the true world as a graph at the world's positions (a spring
+  layout, seeded, when it has none); node colours show the robot (red), its
+  recent trail (orange) and visited vertices (blue); ``/world/traversed`` holds
+  the edges traversed so far, logged only when one is added;
+* ``/hypotheses/<k>`` — the top-k retained hypotheses (default 3), each a graph
+  of its own; pending gateways are small grey stub nodes ``v.p``;
+* ``/metrics/*`` scalars — hypotheses held, the top model's vertices and
+  pending gateways, theta of the top model (features on), and the true map's
+  rank (``0`` once it has dropped out of the retained set);
+* ``/events`` text — a closed model first appears, the true map drops out,
+  edge coverage is reached, the set is exhausted or recovered.
+
+The truth-dependent series (rank, coverage) come from the harness's
+:class:`~topobench.harness.lineage.TrueLineage`, recorded beside the run; none
+of it is fed to the strategy.  A default blueprint stored in the file lays out
+the world, the hypothesis views, the time series and the event log.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .harness.lineage import TrueLineage, lineage_rank
+from .protocols import Observation, TrialResult
+from .robot import Robot
+from .worlds.world import World
+
+TRAIL = 8
+_GREY, _BLUE, _ORANGE, _RED = 0x9E9E9EFF, 0x4A90D9FF, 0xF5A623FF, 0xD0021BFF
+_PENDING = 0xBDBDBDFF
+
+
+def _rr() -> Any:
+    try:
+        import rerun as rr
+    except ImportError:
+        from .errors import OptionError
+
+        raise OptionError("recording needs the rerun extra: pip install 'topobench[rerun]'") from None
+    return rr
+
+
+def recording_id(key: str) -> str:
+    return hashlib.sha256(key.encode()).hexdigest()[:32]
+
+
+def blueprint(top_k: int) -> Any:
+    import rerun.blueprint as rrb
+
+    hyp_views = [rrb.GraphView(origin=f"/hypotheses/{k}", name=f"hypothesis #{k + 1}") for k in range(top_k)]
+    right = [rrb.Vertical(*hyp_views)] if hyp_views else []
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(rrb.GraphView(origin="/world", name="true world"), *right),
+            rrb.Horizontal(rrb.TimeSeriesView(origin="/metrics", name="metrics"),
+                           rrb.TextLogView(origin="/events", name="events")),
+            row_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def _layout(world: World) -> np.ndarray:
+    if world.positions is not None:
+        return np.asarray(world.positions, dtype=float) * 400.0
+    import networkx as nx
+
+    pos = nx.spring_layout(world.to_networkx(), seed=0)
+    return np.array([pos[v] for v in range(world.n)]) * 300.0
+
+
+class TrialRecorder:
+    """A :class:`~topobench.harness.trial.TrialObserver` that writes one ``.rrd``."""
+
+    def __init__(self, path: str | Path, recording_id: str, top_k: int = 3) -> None:
+        rr = _rr()
+        self.rr = rr
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.top_k = top_k
+        self.rec = rr.RecordingStream("topobench", recording_id=recording_id)
+        self.rec.save(str(self.path), default_blueprint=blueprint(top_k))
+        self.series: dict[str, list[float]] = {k: [] for k in ("held", "top_vertices", "top_pending", "true_rank",
+                                                               "theta")}
+        self.steps: list[int] = []
+
+    # -- the observer interface ---------------------------------------------------
+    def on_start(self, world: World, robot: Robot, manager: Any) -> None:
+        rr, rec = self.rr, self.rec
+        self.world = world
+        self.lineage = TrueLineage(world, robot.vertex)
+        self.ids = [str(v) for v in range(world.n)]
+        self.visited = {robot.vertex}
+        self.pos = _layout(world)
+        self.traversed: set[int] = set()
+        self.traversed_pairs: list[tuple[str, str]] = []
+        self.truth_lost = False
+        self.closed_seen = False
+        self.covered = False
+        self.recoveries = 0
+        rec.set_time("step", sequence=0)
+        rec.log("/world", rr.GraphNodes(self.ids, positions=self.pos, labels=self.ids), static=True)
+        rec.log("/world", rr.GraphEdges([(str(a), str(b)) for a, _, b, _ in world.edges()], graph_type="undirected"),
+                static=True)
+        self._step(0, robot, manager)
+
+    def on_step(self, step: int, action: int, obs: Observation, robot: Robot, manager: Any) -> None:
+        self.lineage.move(action)
+        self._step(step, robot, manager)
+
+    def on_end(self, result: TrialResult, robot: Robot, manager: Any) -> None:
+        rr, rec = self.rr, self.rec
+        rec.set_time("step", sequence=robot.steps)
+        verdict = "solved" if result.solved else "not solved"
+        rec.log("/events", rr.TextLog(f"trial ended: {result.status}, {verdict}, rank {result.rank}", level="INFO"))
+        steps = np.asarray(self.steps, dtype=np.int64)
+        for name, values in self.series.items():
+            arr = np.asarray(values, dtype=float)
+            keep = ~np.isnan(arr)
+            if keep.any():
+                rec.send_columns(f"/metrics/{name}", indexes=[rr.TimeColumn("step", sequence=steps[keep])],
+                                 columns=rr.Scalars.columns(scalars=arr[keep]))
+        rec.flush()
+        rec.disconnect()
+
+    # -- internals ----------------------------------------------------------------
+    def _step(self, step: int, robot: Robot, manager: Any) -> None:
+        rr, rec = self.rr, self.rec
+        rec.set_time("step", sequence=step)
+        self.visited.add(robot.vertex)
+        if robot.edge_trail and robot.edge_trail[-1] not in self.traversed:
+            self.traversed.add(robot.edge_trail[-1])
+            a, b = robot.trail[-2], robot.trail[-1]
+            self.traversed_pairs.append((str(min(a, b)), str(max(a, b))))
+            rec.log("/world/traversed", rr.GraphNodes(self.ids, positions=self.pos),
+                    rr.GraphEdges(self.traversed_pairs, graph_type="undirected"))
+        colors = np.array([(_BLUE if v in self.visited else _GREY) for v in range(self.world.n)], dtype=np.uint32)
+        colors[robot.trail[-TRAIL:]] = _ORANGE
+        colors[robot.vertex] = _RED
+        rec.log("/world", rr.GraphNodes(self.ids, colors=colors))
+        ranked = manager.ranked()
+        held = len(ranked)
+        for k in range(self.top_k):
+            if k < held:
+                self._log_hypothesis(k, ranked[k])
+            else:
+                rec.log(f"/hypotheses/{k}", rr.Clear(recursive=True))
+        rank = lineage_rank(self.lineage.export(), ranked)
+        top = ranked[0] if ranked else None
+        self.steps.append(step)
+        self.series["held"].append(held)
+        self.series["top_vertices"].append(top["vertices"] if top else math.nan)
+        self.series["top_pending"].append(top["pending"] if top else math.nan)
+        self.series["true_rank"].append(rank if rank is not None else 0)
+        self.series["theta"].append(top["theta"] if top and top.get("theta") is not None else math.nan)
+        if rank is None and not self.truth_lost:
+            self.truth_lost = True
+            rec.log("/events", rr.TextLog(f"step {step}: the true map dropped out of the retained set", level="WARN"))
+        if not self.closed_seen and any(h["closed"] for h in ranked):
+            self.closed_seen = True
+            rec.log("/events", rr.TextLog(f"step {step}: a closed model first appears", level="INFO"))
+        if robot.covered and not self.covered:
+            self.covered = True
+            rec.log("/events", rr.TextLog(f"step {step}: edge coverage reached", level="INFO"))
+        if getattr(manager, "status", "ok") == "exhausted" and held == 0:
+            rec.log("/events", rr.TextLog(f"step {step}: the hypothesis set is exhausted", level="ERROR"))
+        recs = getattr(manager, "recoveries", [])
+        if len(recs) > self.recoveries:
+            self.recoveries = len(recs)
+            rec.log("/events", rr.TextLog(f"step {step}: recovered with N = {recs[-1][1]}", level="WARN"))
+
+    def _log_hypothesis(self, k: int, h: dict[str, Any]) -> None:
+        rr = self.rr
+        ids = [f"h{v}" for v in range(h["vertices"])]
+        labels = [f"{v} (deg {d})" for v, d in enumerate(h["degrees"])]
+        colors = np.array([_BLUE] * len(ids) + [_PENDING] * len(h["pending_ports"]), dtype=np.uint32)
+        colors[h["position"][0]] = _RED
+        pend = [f"p{v}.{p}" for v, p in h["pending_ports"]]
+        edges = [(f"h{v}", f"h{w}") for v, _p, w, _s in h["edges"]]
+        edges += [(f"h{v}", f"p{v}.{p}") for v, p in h["pending_ports"]]
+        self.rec.log(f"/hypotheses/{k}", rr.GraphNodes(ids + pend, labels=labels + ["gateway"] * len(pend),
+                                                       colors=colors,
+                                                       radii=[6.0] * len(ids) + [2.5] * len(pend)),
+                     rr.GraphEdges(edges, graph_type="undirected"))
+
