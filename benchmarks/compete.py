@@ -23,13 +23,24 @@ from topobench.harness.compete import record_of
 from topobench.plugins import registry
 
 
-def run(executor: str, workers: int, tasks, limits: Limits) -> float:
+def run(executor: str, workers: int, tasks, limits: Limits, scheduler: str | None = None) -> float:
     with tempfile.TemporaryDirectory() as d:
         store = ResultsStore(Path(d) / "r.jsonl")
         t0 = time.perf_counter()
-        for task, result in run_tasks(executor, tasks, limits, workers):
+        for task, result in run_tasks(executor, tasks, limits, workers, scheduler):
             store.append(record_of(task, result))
         return time.perf_counter() - t0
+
+
+def dask_run(workers: int, tasks, limits: Limits) -> tuple[float, float]:
+    """(startup incl. warming each worker's trial server, throughput run) in seconds."""
+    from distributed import LocalCluster
+
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        run("dask", workers, tasks[: 4 * workers], limits, cluster.scheduler_address)
+        startup = time.perf_counter() - t0
+        return startup, run("dask", workers, tasks, limits, cluster.scheduler_address)
 
 
 def main() -> None:
@@ -41,11 +52,19 @@ def main() -> None:
     limits = Limits(comp.time_limit_s, comp.memory_mb)
     print(f"standard competition: {len(tasks)} trials")
     times = {}
+    cold = run("local", 2, tasks, limits)  # includes starting and warming the trial server once
+    print(f"  local 2 worker(s), cold start: {cold:6.1f} s", flush=True)
     for executor, workers in [("local", 2), ("local", 1), ("dask", 1), ("dask", 2)]:
-        times[(executor, workers)] = t = run(executor, workers, tasks, limits)
-        print(f"  {executor:5} {workers} worker(s): {t:6.1f} s, {len(tasks) / t:5.2f} trials/s", flush=True)
+        if executor == "local":
+            t = run(executor, workers, tasks, limits)
+            extra = ""
+        else:
+            startup, t = dask_run(workers, tasks, limits)
+            extra = f" (cluster start and warm-up {startup:.1f} s, not counted)"
+        times[(executor, workers)] = t
+        print(f"  {executor:5} {workers} worker(s): {t:6.1f} s, {len(tasks) / t:5.2f} trials/s{extra}", flush=True)
     base = times[("local", 2)]
-    print(f"compete standard wall time, local pool, 2 workers: {base:.1f} s (goal <= 180 s)")
+    print(f"compete standard wall time, local pool, 2 workers: {cold:.1f} s from a cold start (goal <= 180 s)")
     print(f"local 2 vs 1 worker: {times[('local', 1)] / base:.2f}x; dask 2 vs 1: "
           f"{times[('dask', 1)] / times[('dask', 2)]:.2f}x")
     print(f"dask 2 workers vs local 2 workers: {times[('dask', 2)] / base:.2f}x the time (goal within 1.10)")

@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 from rich.table import Table
-from scipy.stats import bootstrap
 
 from . import __version__
 
@@ -37,6 +36,8 @@ def solved_ci(values: list[bool]) -> tuple[float, float]:
         return (float("nan"), float("nan"))
     if data.min() == data.max():
         return (float(data[0]), float(data[0]))
+    from scipy.stats import bootstrap  # imported here: trial processes re-import a caller's __main__
+
     res = bootstrap((data,), np.mean, confidence_level=CI_LEVEL, n_resamples=N_RESAMPLES, method="percentile",
                     random_state=0)
     return (float(res.confidence_interval.low), float(res.confidence_interval.high))
