@@ -73,39 +73,38 @@ def main() -> None:
     full_time = 0.0
     lengths = []
     as_run = []
+    def replay_timed(log) -> tuple[float, int, float, TreeManager]:
+        """(seconds in steps that began with 100 held, such steps, seconds as run, manager)."""
+        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
+        t0 = time.perf_counter()
+        spent, count = 0.0, 0
+        mgr.start(log.observations[0])
+        for a, o in zip(log.actions, log.observations[1:]):
+            held = mgr.held
+            t1 = time.perf_counter()
+            mgr.update(a, o)
+            if held == 100:
+                spent += time.perf_counter() - t1
+                count += 1
+            if mgr.status == "exhausted":
+                break
+        return spent, count, time.perf_counter() - t0, mgr
+
     for i in range(5):
         log = log_of(f"paper-30-1.6:{i}", i, feat)
         lengths.append(len(log.actions))
-        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
-        t0 = time.perf_counter()
-        mgr.start(log.observations[0])
-        for a, o in zip(log.actions, log.observations[1:]):
-            held = mgr.held
-            t1 = time.perf_counter()
-            mgr.update(a, o)
-            if held == 100:
-                full_time += time.perf_counter() - t1
-                full_steps += 1
-            if mgr.status == "exhausted":
-                break
-        as_run.append(time.perf_counter() - t0)
+        spent, count, wall, mgr = replay_timed(log)
+        full_time += spent
+        full_steps += count
+        as_run.append(wall)
         print(f"   paper-30-1.6:{i} features sigma=8 omega=2: walk to coverage {len(log.actions)} steps; the set "
               f"{'died out at step ' + str(mgr.exhausted_step) if mgr.exhausted_step else 'survived'}; "
-              f"{as_run[-1]:.2f} s as run")
+              f"{wall:.2f} s as run")
     # where the set survives: 10-node worlds (the paper's Fig. 17 setting), N = 100
     for i in range(5):
-        log = log_of(f"paper-10-1.6:{i}", i, feat)
-        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
-        mgr.start(log.observations[0])
-        for a, o in zip(log.actions, log.observations[1:]):
-            held = mgr.held
-            t1 = time.perf_counter()
-            mgr.update(a, o)
-            if held == 100:
-                full_time += time.perf_counter() - t1
-                full_steps += 1
-            if mgr.status == "exhausted":
-                break
+        spent, count, _, _ = replay_timed(log_of(f"paper-10-1.6:{i}", i, feat))
+        full_time += spent
+        full_steps += count
     per_step = full_time / max(1, full_steps)
     med = sorted(lengths)[len(lengths) // 2]
     print(f"2. features on, 30 nodes, sigma 8, N=100: {1e3 * per_step:.3f} ms per step with 100 held "

@@ -57,3 +57,33 @@ def walk(world, strategy, seed: int = 0, max_steps: int = 20000, until_cover: bo
         actions.append(a)
         obs = robot.move(a)
     return robot, actions
+
+
+def plugin_package(root: Path, name: str, code: str, version: str = "1.2.3") -> Path:
+    """Write a one-module plugin package whose entry point ``name`` loads ``code``."""
+    import textwrap
+
+    pkg = root / f"src-{name}"
+    mod = f"tbplug_{name}"
+    (pkg / mod).mkdir(parents=True)
+    (pkg / mod / "__init__.py").write_text(code)
+    (pkg / "pyproject.toml").write_text(textwrap.dedent(f'''
+        [build-system]
+        requires = ["setuptools>=68"]
+        build-backend = "setuptools.build_meta"
+        [project]
+        name = "tbplug-{name}"
+        version = "{version}"
+        [project.entry-points.topobench]
+        {name} = "{mod}"
+        [tool.setuptools]
+        packages = ["{mod}"]
+        '''))
+    return pkg
+
+
+def pip_install_target(target: Path, *packages: Path) -> Path:
+    """Really install ``packages`` with pip into ``target`` (put it on PYTHONPATH to use them)."""
+    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), *map(str, packages)], check=True, capture_output=True, text=True)
+    return target

@@ -16,7 +16,7 @@ import pytest
 from topobench import leaderboard
 from topobench.harness.store import ResultsStore
 
-from helpers import run_cli
+from helpers import pip_install_target, plugin_package, run_cli
 
 TIMING = ("wall_s", "peak_rss")
 
@@ -125,25 +125,7 @@ BAD_PLUGIN = textwrap.dedent('''
 @pytest.fixture(scope="module")
 def bad_site(tmp_path_factory):
     root = tmp_path_factory.mktemp("bad")
-    pkg = root / "pkg"
-    (pkg / "tbbad").mkdir(parents=True)
-    (pkg / "tbbad" / "__init__.py").write_text(BAD_PLUGIN)
-    (pkg / "pyproject.toml").write_text(textwrap.dedent('''
-        [build-system]
-        requires = ["setuptools>=68"]
-        build-backend = "setuptools.build_meta"
-        [project]
-        name = "tbbad"
-        version = "0.0.1"
-        [project.entry-points.topobench]
-        bad = "tbbad"
-        [tool.setuptools]
-        packages = ["tbbad"]
-        '''))
-    target = root / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(pkg)], check=True, capture_output=True)
-    return target
+    return pip_install_target(root / "site", plugin_package(root, "bad", BAD_PLUGIN, version="0.0.1"))
 
 
 def test_misbehaving_plugins_get_their_status_and_the_competition_completes(tmp_path, bad_site):

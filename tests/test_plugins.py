@@ -23,7 +23,7 @@ from topobench.robot import Robot
 from topobench.strategies.base import NoOptions
 from topobench.worlds.world import World
 
-from helpers import run_cli
+from helpers import pip_install_target, plugin_package, run_cli
 
 HOOKS = {name for name, f in vars(hookspecs).items() if callable(f) and hasattr(f, "topobench_spec")}
 
@@ -106,35 +106,12 @@ BROKEN = {
 }
 
 
-def _package(root: Path, name: str, code: str) -> Path:
-    pkg = root / f"src-{name}"
-    mod = f"tbplug_{name}"
-    (pkg / mod).mkdir(parents=True)
-    (pkg / mod / "__init__.py").write_text(code)
-    (pkg / "pyproject.toml").write_text(textwrap.dedent(f'''
-        [build-system]
-        requires = ["setuptools>=68"]
-        build-backend = "setuptools.build_meta"
-        [project]
-        name = "tbplug-{name}"
-        version = "1.2.3"
-        [project.entry-points.topobench]
-        {name} = "{mod}"
-        [tool.setuptools]
-        packages = ["{mod}"]
-        '''))
-    return pkg
-
-
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     """The test plugins, really installed (pip) into a directory put on PYTHONPATH."""
     root = tmp_path_factory.mktemp("plugins")
-    pkgs = [_package(root, "good", GOOD)] + [_package(root, n, c) for n, c in BROKEN.items()]
-    target = root / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), *map(str, pkgs)], check=True, capture_output=True, text=True)
-    return target
+    pkgs = [plugin_package(root, "good", GOOD)] + [plugin_package(root, n, c) for n, c in BROKEN.items()]
+    return pip_install_target(root / "site", *pkgs)
 
 
 def _env(site: Path, allow: str | None) -> dict[str, str]:
@@ -194,9 +171,7 @@ def test_new_plugin_package_installs_and_passes_its_tests(tmp_path):
     assert r.code == 0, r.err
     pkg = tmp_path / "topobench-my-walk"
     assert (pkg / "pyproject.toml").exists() and (pkg / "topobench_my_walk" / "__init__.py").exists()
-    target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(pkg)], check=True, capture_output=True)
+    target = pip_install_target(tmp_path / "site", pkg)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
     t = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
                        capture_output=True, text=True, env=env, cwd=tmp_path)

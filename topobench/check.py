@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import signal
 import time
-import traceback
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Iterator
@@ -25,7 +24,7 @@ from typing import Any, Iterator
 from pydantic import BaseModel, ValidationError
 
 from .belief import Belief
-from .errors import InvalidActionError, TopobenchError, TreeTooLargeError
+from .errors import InvalidActionError, TopobenchError, TreeTooLargeError, one_line
 from .mapping.managers import HMAOptions, make_manager
 from .plugins import Entry, Registry
 from .protocols import HALT, HypothesisManager, Strategy
@@ -88,10 +87,16 @@ def _deadline(seconds: float) -> Iterator[None]:
         signal.signal(signal.SIGALRM, old)
 
 
-def _exc(e: BaseException) -> str:
-    tb = traceback.extract_tb(e.__traceback__)
-    where = f" at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno}" if tb else ""
-    return f"{type(e).__name__}: {e}{where}".replace("\n", " ")
+def _build(rep: Report, entry: Entry) -> Any:
+    """The entry's options and a fresh instance, or None (with the failure reported)."""
+    opts = _check_options(rep, entry)
+    if opts is None:
+        return None
+    try:
+        return opts, entry.create(opts)
+    except Exception as e:  # noqa: BLE001
+        rep.add(f"factory builds a {entry.kind}", False, one_line(e))
+        return None
 
 
 def _check_options(rep: Report, entry: Entry) -> BaseModel | None:
@@ -148,20 +153,16 @@ def _walk(entry: Entry, opts: BaseModel, world: Any, seed: int, times: list[floa
     except _Hang as e:
         return actions, f"hangs at step {len(actions)}: {e}"
     except Exception as e:  # noqa: BLE001
-        return actions, f"raised at step {len(actions)}: {_exc(e)}"
+        return actions, f"raised at step {len(actions)}: {one_line(e)}"
     return actions, None
 
 
 def check_strategy(entry: Entry) -> Report:
     rep = Report(entry.name, "strategy", entry.plugin)
-    opts = _check_options(rep, entry)
-    if opts is None:
+    built = _build(rep, entry)
+    if built is None:
         return rep
-    try:
-        inst = entry.create(opts)
-    except Exception as e:  # noqa: BLE001
-        rep.add("factory builds a strategy", False, _exc(e))
-        return rep
+    opts, inst = built
     if not rep.add("implements reset(seed) and act(observation, belief)", isinstance(inst, Strategy),
                    "" if isinstance(inst, Strategy) else f"{type(inst).__name__} lacks reset or act"):
         return rep
@@ -189,14 +190,10 @@ def check_strategy(entry: Entry) -> Report:
 
 def check_manager(entry: Entry) -> Report:
     rep = Report(entry.name, "manager", entry.plugin)
-    opts = _check_options(rep, entry)
-    if opts is None:
+    built = _build(rep, entry)
+    if built is None:
         return rep
-    try:
-        mgr = entry.create(opts)
-    except Exception as e:  # noqa: BLE001
-        rep.add("factory builds a manager", False, _exc(e))
-        return rep
+    opts, mgr = built
     if not rep.add("implements start, update, ranked and held", isinstance(mgr, HypothesisManager)):
         return rep
     problems: list[str] = []
@@ -227,7 +224,7 @@ def check_manager(entry: Entry) -> Report:
                 problems.append(f"{ref}: {e}")
                 break
             except Exception as e:  # noqa: BLE001
-                problems.append(f"{ref}: raised {_exc(e)}")
+                problems.append(f"{ref}: raised {one_line(e)}")
                 break
             if not ranked or not EXPORT_KEYS <= set(ranked[0]):
                 problems.append(f"{ref}: ranked() is empty or lacks {sorted(EXPORT_KEYS)}")

@@ -6,6 +6,15 @@ traceback.
 """
 
 
+def one_line(exc: BaseException) -> str:
+    """``Type: message at file:line`` on one line, for reporting a plugin's exception."""
+    import traceback
+
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno}" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
+
+
 class TopobenchError(Exception):
     """A user-facing error: the message names the problem in one line."""
 

@@ -15,7 +15,6 @@ silently pick one.
 from __future__ import annotations
 
 import os
-import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -25,7 +24,7 @@ import pluggy
 from pydantic import BaseModel
 
 from . import __version__, builtins, hookspecs
-from .errors import OptionError, TopobenchError
+from .errors import OptionError, TopobenchError, one_line
 from .options import build_options
 from .strategies.base import NoOptions
 
@@ -106,12 +105,6 @@ def _allowlist() -> set[str] | None:
     return {x.strip() for x in raw.split(",") if x.strip()}
 
 
-def _reason(exc: BaseException) -> str:
-    last = traceback.extract_tb(exc.__traceback__)[-1:] if exc.__traceback__ else []
-    where = f" ({last[0].filename.rsplit('/', 1)[-1]}:{last[0].lineno})" if last else ""
-    return f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
-
-
 def load_registry(entry_points: Iterable[metadata.EntryPoint] | None = None) -> Registry:
     """Build a fresh registry (see the module docstring for the rules)."""
     reg = Registry()
@@ -136,7 +129,7 @@ def load_registry(entry_points: Iterable[metadata.EntryPoint] | None = None) -> 
                 pm.unregister(name=ep.name)
                 raise
         except Exception as exc:  # noqa: BLE001 - a broken plugin must not stop the others
-            reg.failures.append((ep.name, _reason(exc)))
+            reg.failures.append((ep.name, one_line(exc)))
             continue
         versions[ep.name] = ep.dist.version if ep.dist is not None else "unknown"
     reg.plugins = dict(versions)
@@ -153,7 +146,7 @@ def load_registry(entry_points: Iterable[metadata.EntryPoint] | None = None) -> 
             try:
                 impl.function(register=register)
             except Exception as exc:  # noqa: BLE001
-                reg.failures.append((plugin, f"hook {hook.name} raised {_reason(exc)}"))
+                reg.failures.append((plugin, f"hook {hook.name} raised {one_line(exc)}"))
                 continue
             for e in staged.entries[kind].values():
                 reg._add(kind, e.plugin, e.version, e.name, e.factory, e.options, e.description)

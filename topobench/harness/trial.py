@@ -29,7 +29,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..belief import EMPTY_BELIEF, Belief
-from ..errors import InvalidActionError, TopobenchError
+from ..errors import InvalidActionError, TopobenchError, one_line
 from ..plugins import Registry, registry
 from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
 from ..robot import Robot, check_action
@@ -66,18 +66,12 @@ def _fail(exc: BaseException, who: str) -> tuple[str, str, str]:
         return "oom", f"{who} ran out of memory (MemoryError)", tb
     if isinstance(exc, TopobenchError):
         return "error", str(exc), tb
-    return "error", f"{who} raised {_one_line(exc)}", tb
+    return "error", f"{who} raised {one_line(exc)}", tb
 
 
 def trial_seeds(seed: int) -> tuple[int, np.random.Generator, np.random.Generator]:
     s_strategy, s_means, s_noise = np.random.SeedSequence(seed).spawn(3)
     return int(s_strategy.generate_state(1)[0]), np.random.default_rng(s_means), np.random.default_rng(s_noise)
-
-
-def _one_line(exc: BaseException) -> str:
-    tb = traceback.extract_tb(exc.__traceback__)
-    where = f" at {tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno}" if tb else ""
-    return f"{type(exc).__name__}: {exc}{where}".replace("\n", " ")
 
 
 def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = None
