@@ -7,7 +7,9 @@ trial agrees the interval is that single value); rank-1 fraction; median steps
 to edge coverage (trials that reached it); the most hypotheses held and the
 peak resident memory of any trial; total inference wall time; failures by
 status.  Rows rank by solved fraction, then median cover time (lower first),
-then name.
+then name.  In the ``halting`` track (stop rule ``halt``) a trial is scored on
+the map held when the strategy halts (or at the cap), so halting early on a
+wrong map is unsolved; *median steps* is the cost.
 """
 
 from __future__ import annotations
@@ -64,9 +66,9 @@ def entry_row(entry: str, plugin: str, version: str, results: list[dict[str, Any
     }
 
 
-def _order(row: dict[str, Any]) -> tuple[float, float, str]:
-    cover = row["median_cover"] if row["median_cover"] is not None else float("inf")
-    return (-row["solved"], cover, row["entry"])
+def _order(row: dict[str, Any], track: str) -> tuple[float, float, str]:
+    cost = row["median_steps"] if track == "halting" else row["median_cover"]
+    return (-row["solved"], cost if cost is not None else float("inf"), row["entry"])
 
 
 def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -84,7 +86,7 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None)
     tracks: dict[str, dict[str, list[dict[str, Any]]]] = defaultdict(dict)
     for (track, suite), by_entry in sorted(groups.items()):
         rows = [entry_row(e, p, v, rs) for (e, p, v), rs in by_entry.items()]
-        tracks[track][suite] = sorted(rows, key=_order)
+        tracks[track][suite] = sorted(rows, key=lambda r, t=track: _order(r, t))
     name, version = sorted(comps)[0] if len(comps) == 1 else ("mixed", "-")
     return {"competition": name, "version": version, "environment": dict(meta or environment()),
             "plugins": dict(sorted(plugins.items())), "suites": dict(sorted(suites.items())),
@@ -108,14 +110,14 @@ def _fmt(x: Any, spec: str = "") -> str:
     return "-" if x is None else format(x, spec)
 
 
-COLUMNS = ("#", "entry", "plugin", "trials", "solved [95% CI]", "rank-1", "median cover", "max hyps",
+COLUMNS = ("#", "entry", "plugin", "trials", "solved [95% CI]", "rank-1", "median cover", "median steps", "max hyps",
            "state KB", "peak MB", "wall s", "failures")
 
 
 def _cells(i: int, r: dict[str, Any]) -> list[str]:
     fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
     return [str(i), r["entry"], f"{r['plugin']} {r['version']}", str(r["trials"]), _fmt_ci(r), f"{r['rank1']:.2f}",
-            _fmt(r["median_cover"], ".0f"), str(r["max_hypotheses"]), f"{r['peak_state_kb']:.0f}",
+            _fmt(r["median_cover"], ".0f"), _fmt(r["median_steps"], ".0f"), str(r["max_hypotheses"]), f"{r['peak_state_kb']:.0f}",
             _fmt(r["peak_rss_mb"], ".0f"),
             f"{r['wall_s']:.1f}", fails]
 
@@ -126,7 +128,7 @@ def rich_tables(doc: dict[str, Any]) -> list[Table]:
         for suite, rows in by_suite.items():
             t = Table(title=f"{doc['competition']} v{doc['version']} — track {track} — suite {suite}")
             for c in COLUMNS:
-                t.add_column(c, justify="right" if c in ("#", "trials", "max hyps", "state KB", "peak MB", "wall s") else "left")
+                t.add_column(c, justify="right" if c in ("#", "trials", "median steps", "max hyps", "state KB", "peak MB", "wall s") else "left")
             for i, r in enumerate(rows, 1):
                 t.add_row(*_cells(i, r))
             out.append(t)
