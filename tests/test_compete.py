@@ -19,6 +19,8 @@ from topobench.harness.store import ResultsStore
 from helpers import pip_install_target, plugin_package, run_cli
 
 TIMING = ("wall_s", "peak_rss")
+# Trial counts below depend on which strategies are registered: fix the plugin set.
+ENV = {"TOPOBENCH_PLUGINS": "randomwalk"}
 
 
 def _competition(path: Path, tracks: list[dict], time_limit: float = 60, memory_mb: int = 1024) -> Path:
@@ -50,13 +52,13 @@ SMALL = [{"name": "strategies", "suites": [{"suite": "ci-tiny"}, {"suite": "pape
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
     comp = _competition(tmp_path / "c.json", SMALL)
     full = tmp_path / "full.jsonl"
-    r = run_cli("compete", str(comp), "--results", str(full), "--out", str(tmp_path / "lb-full"), "--workers", "2")
+    r = run_cli("compete", str(comp), "--results", str(full), "--out", str(tmp_path / "lb-full"), "--workers", "2", env=ENV)
     assert r.code == 0, r.err
     total = len(ResultsStore(full))
     assert total >= 24
 
     part = tmp_path / "part.jsonl"
-    env = {**os.environ, "COLUMNS": "200"}
+    env = {**os.environ, "COLUMNS": "200", **ENV}
     proc = subprocess.Popen([sys.executable, "-m", "topobench", "compete", str(comp), "--results", str(part),
                              "--out", str(tmp_path / "lb-part"), "--workers", "2"], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=env, start_new_session=True)
@@ -69,7 +71,7 @@ def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
     proc.wait()
     done_before = len(ResultsStore(part))
     assert 0 < done_before < total
-    again = run_cli("compete", str(comp), "--results", str(part), "--out", str(tmp_path / "lb-part"), "--workers", "2")
+    again = run_cli("compete", str(comp), "--results", str(part), "--out", str(tmp_path / "lb-part"), "--workers", "2", env=ENV)
     assert again.code == 0, again.err
     assert f"{done_before} already in" in again.out or f"{done_before - 1} already in" in again.out
     assert len(ResultsStore(part)) == total
@@ -159,9 +161,9 @@ def test_local_and_dask_give_identical_records(tmp_path):
                                                "manager": "hma", "manager_options": {"n": 20}, "stop": "cover:3000",
                                                "exclude": ["bfet"]}])
     a, b = tmp_path / "local.jsonl", tmp_path / "dask.jsonl"
-    r1 = run_cli("compete", str(comp), "--results", str(a), "--out", str(tmp_path / "la"), "--workers", "2")
+    r1 = run_cli("compete", str(comp), "--results", str(a), "--out", str(tmp_path / "la"), "--workers", "2", env=ENV)
     r2 = run_cli("compete", str(comp), "--results", str(b), "--out", str(tmp_path / "lb"), "--workers", "2",
-                 "--executor", "dask")
+                 "--executor", "dask", env=ENV)
     assert r1.code == 0 and r2.code == 0, r2.err
     assert _strip(ResultsStore(a).values()) == _strip(ResultsStore(b).values())
     assert len(ResultsStore(a)) == 12
@@ -171,34 +173,34 @@ def test_compete_on_a_pipe_is_readable(tmp_path):
     comp = _competition(tmp_path / "c.json", [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3}],
                                                "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:3000",
                                                "exclude": ["bfet", "bft"]}])
-    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"))
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"), env=ENV)
     assert r.code == 0, r.err
     assert "\x1b[" not in r.out
     assert "trials 6/6 done, 0 failed" in r.out
     assert "track strategies — suite ci-tiny" in r.out
     md = (tmp_path / "lb" / "testcomp.md").read_text()
     assert "| # | entry |" in md and "sha256" in md and "Python" in md
-    again = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"))
+    again = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"), env=ENV)
     assert "6 already in" in again.out and "running 0" in again.out
     forced = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"),
-                     "--force")
+                     "--force", env=ENV)
     assert "running 6" in forced.out
-    lb = run_cli("leaderboard", str(tmp_path / "r.jsonl"), "--json")
+    lb = run_cli("leaderboard", str(tmp_path / "r.jsonl"), "--json", env=ENV)
     assert lb.code == 0 and lb.json()["competition"] == "testcomp"
 
 
 def test_bad_competition_inputs(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"name": "x"}')
-    r = run_cli("compete", str(bad))
+    r = run_cli("compete", str(bad), env=ENV)
     assert r.code == 2 and "version" in r.err and len(r.err.strip().splitlines()) == 1
-    r = run_cli("compete", "no-such-competition")
+    r = run_cli("compete", "no-such-competition", env=ENV)
     assert r.code == 2 and "unknown competition" in r.err
     comp = _competition(tmp_path / "c.json", SMALL)
-    r = run_cli("compete", str(comp), "--executor", "slurm", "--results", str(tmp_path / "x.jsonl"))
+    r = run_cli("compete", str(comp), "--executor", "slurm", "--results", str(tmp_path / "x.jsonl"), env=ENV)
     assert r.code == 2 and "unknown executor 'slurm'" in r.err
     (tmp_path / "junk.jsonl").write_text("not json\n")
-    r = run_cli("leaderboard", str(tmp_path / "junk.jsonl"))
+    r = run_cli("leaderboard", str(tmp_path / "junk.jsonl"), env=ENV)
     assert r.code == 2 and "line 1 is not a result record" in r.err
 
 
