@@ -282,3 +282,22 @@ def test_solved_for_the_true_lineage_and_not_for_a_wrong_closed_model():
     e[0][2:], e[1][2:] = e[1][2:], e[0][2:]
     wrong = dict(truth, edges=sorted(e))
     assert not anchored_match(w, wrong, (r.vertex, r.ref))
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_rank_of_and_has_closed_agree_with_the_export(engine):
+    w = load_builtin_suite("paper-10-1.2")[3]
+    _, obs, acts = random_log(w, 120, 2)
+    tl = TrueLineage(w)
+    mgr = make_manager("hma", HMAOptions(n=30, engine=engine))
+    mgr.start(obs[0])
+    ranks = []
+    for a, o in zip(acts, obs[1:]):
+        mgr.update(a, o)
+        tl.move(a)
+        ranked = mgr.ranked()
+        assert mgr.rank_of(tl.export()) == lineage_rank(tl.export(), ranked)
+        assert mgr.has_closed() == any(h["closed"] for h in ranked)
+        ranks.append(mgr.rank_of(tl.export()))
+    assert any(r is not None for r in ranks)
+    assert mgr.rank_of(dict(tl.export(), position=[99, 0])) is None

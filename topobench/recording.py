@@ -106,6 +106,8 @@ class TrialRecorder:
         self.pos = _layout(world)
         self.traversed: set[int] = set()
         self.traversed_pairs: list[tuple[str, str]] = []
+        self.drawn: list[dict[str, Any] | None] = [None] * self.top_k
+        self.drawn_structure: list[Any] = [None] * self.top_k
         self.truth_lost = False
         self.closed_seen = False
         self.covered = False
@@ -150,14 +152,19 @@ class TrialRecorder:
         colors[robot.trail[-TRAIL:]] = _ORANGE
         colors[robot.vertex] = _RED
         rec.log("/world", rr.GraphNodes(self.ids, colors=colors))
-        ranked = manager.ranked()
-        held = len(ranked)
+        held = manager.held
+        ranked = manager.ranked(max(self.top_k, 1))
         for k in range(self.top_k):
-            if k < held:
-                self._log_hypothesis(k, ranked[k])
-            else:
-                rec.log(f"/hypotheses/{k}", rr.Clear(recursive=True))
-        rank = lineage_rank(self.lineage.export(), ranked)
+            h = ranked[k] if k < held else None
+            if h != self.drawn[k]:  # log a hypothesis view only when it changes
+                if h is None:
+                    rec.log(f"/hypotheses/{k}", rr.Clear(recursive=True))
+                    self.drawn_structure[k] = None
+                else:
+                    self._log_hypothesis(k, h)
+                self.drawn[k] = h
+        truth = self.lineage.export()
+        rank = manager.rank_of(truth) if hasattr(manager, "rank_of") else lineage_rank(truth, manager.ranked())
         top = ranked[0] if ranked else None
         self.steps.append(step)
         self.series["held"].append(held)
@@ -168,7 +175,8 @@ class TrialRecorder:
         if rank is None and not self.truth_lost:
             self.truth_lost = True
             rec.log("/events", rr.TextLog(f"step {step}: the true map dropped out of the retained set", level="WARN"))
-        if not self.closed_seen and any(h["closed"] for h in ranked):
+        closed = manager.has_closed() if hasattr(manager, "has_closed") else any(h["closed"] for h in manager.ranked())
+        if not self.closed_seen and closed:
             self.closed_seen = True
             rec.log("/events", rr.TextLog(f"step {step}: a closed model first appears", level="INFO"))
         if robot.covered and not self.covered:
@@ -182,16 +190,21 @@ class TrialRecorder:
             rec.log("/events", rr.TextLog(f"step {step}: recovered with N = {recs[-1][1]}", level="WARN"))
 
     def _log_hypothesis(self, k: int, h: dict[str, Any]) -> None:
+        """Nodes (whose colours carry the robot's position) every time; edges only
+        when the model's structure changed, since converting them dominates."""
         rr = self.rr
+        structure = (h["edges"], h["pending_ports"])
+        if structure != self.drawn_structure[k]:
+            edges = [(f"h{v}", f"h{w}") for v, _p, w, _s in h["edges"]]
+            edges += [(f"h{v}", f"p{v}.{p}") for v, p in h["pending_ports"]]
+            self.rec.log(f"/hypotheses/{k}", rr.GraphEdges(edges, graph_type="undirected"))
+            self.drawn_structure[k] = structure
         ids = [f"h{v}" for v in range(h["vertices"])]
         labels = [f"{v} (deg {d})" for v, d in enumerate(h["degrees"])]
         colors = np.array([_BLUE] * len(ids) + [_PENDING] * len(h["pending_ports"]), dtype=np.uint32)
         colors[h["position"][0]] = _RED
         pend = [f"p{v}.{p}" for v, p in h["pending_ports"]]
-        edges = [(f"h{v}", f"h{w}") for v, _p, w, _s in h["edges"]]
-        edges += [(f"h{v}", f"p{v}.{p}") for v, p in h["pending_ports"]]
         self.rec.log(f"/hypotheses/{k}", rr.GraphNodes(ids + pend, labels=labels + ["gateway"] * len(pend),
                                                        colors=colors,
-                                                       radii=[6.0] * len(ids) + [2.5] * len(pend)),
-                     rr.GraphEdges(edges, graph_type="undirected"))
+                                                       radii=[6.0] * len(ids) + [2.5] * len(pend)))
 

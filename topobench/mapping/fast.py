@@ -481,10 +481,30 @@ class FastEngine:
     def nbytes(self) -> int:
         return self.store.nbytes()
 
+    def rank_of(self, hyp: dict) -> int | None:
+        return rank_of_row(self.store, hyp)
+
+    def has_closed(self) -> bool:
+        return bool((self.store.npend == 0).any())
+
     def export(self, limit: int | None = None) -> list[dict]:
         st = self.store
         rows = range(len(st) if limit is None else min(limit, len(st)))
         return [export_row(st, h) for h in rows]
+
+
+def rank_of_row(st: Store, hyp: dict) -> int | None:
+    """1-based rank of the row equal to ``hyp`` (export format), or None.  Rows are
+    pre-filtered on their counts and position so only a few are exported."""
+    from ..harness.lineage import same_map
+
+    v, r = hyp["position"]
+    cand = np.flatnonzero((st.nv == hyp["vertices"]) & (st.npend == hyp["pending"]) & (st.posv == v)
+                          & (st.posr == r))
+    for h in cand:
+        if same_map(hyp, export_row(st, int(h))):
+            return int(h) + 1
+    return None
 
 
 def export_row(st: Store, h: int) -> dict:

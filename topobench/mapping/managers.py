@@ -122,6 +122,15 @@ class TreeManager:
             return []
         return self._engine.export(limit)
 
+    def rank_of(self, hyp: dict[str, Any]) -> int | None:
+        """1-based rank of a given map (export format) among the held ones, or None
+        (the harness asks this about the true map; the manager never knows which it is)."""
+        return None if self._engine is None else self._engine.rank_of(hyp)
+
+    def has_closed(self) -> bool:
+        """Whether any held hypothesis is closed (no pending gateway)."""
+        return self._engine is not None and self._engine.has_closed()
+
     # -- internals -------------------------------------------------------
     def _features(self, obs: Observation) -> np.ndarray | None:
         if not self.policy.use_features or obs.features is None:

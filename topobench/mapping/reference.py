@@ -132,6 +132,14 @@ class ReferenceEngine:
     def __len__(self) -> int:
         return len(self.hyps)
 
+    def has_closed(self) -> bool:
+        return any(h.pending == 0 for h in self.hyps)
+
+    def rank_of(self, hyp: dict) -> int | None:
+        from ..harness.lineage import lineage_rank
+
+        return lineage_rank(hyp, self.export())
+
     def export(self, limit: int | None = None) -> list[dict]:
         return [export_hyp(h) for h in self.hyps[:limit]]
 
