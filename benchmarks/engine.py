@@ -62,54 +62,28 @@ def main() -> None:
                  if top else " (the set died out)"))
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
-    # Features.  With omega = 2 (and even with no pruning) a 30-node feature run
-    # usually dies out long before coverage, so "seconds per trial as run" flatters
-    # the engine.  Measured instead: the cost of a step while the full N = 100 is
-    # held, projected over the median walk to edge coverage.
-    from topobench.mapping.managers import TreeManager
-
-    feat = {"sigma": 8.0, "m": 4}
-    full_steps = 0
-    full_time = 0.0
-    lengths = []
-    as_run = []
-    def replay_timed(log) -> tuple[float, int, float, TreeManager]:
-        """(seconds in steps that began with 100 held, such steps, seconds as run, manager)."""
-        mgr = TreeManager(Policy(n=100, use_features=True, omega=2.0))
-        t0 = time.perf_counter()
-        spent, count = 0.0, 0
-        mgr.start(log.observations[0])
-        for a, o in zip(log.actions, log.observations[1:]):
-            held = mgr.held
-            t1 = time.perf_counter()
-            mgr.update(a, o)
-            if held == 100:
-                spent += time.perf_counter() - t1
-                count += 1
-            if mgr.status == "exhausted":
-                break
-        return spent, count, time.perf_counter() - t0, mgr
-
-    for i in range(5):
-        log = log_of(f"paper-30-1.6:{i}", i, feat)
-        lengths.append(len(log.actions))
-        spent, count, wall, mgr = replay_timed(log)
-        full_time += spent
-        full_steps += count
-        as_run.append(wall)
-        print(f"   paper-30-1.6:{i} features sigma=8 omega=2: walk to coverage {len(log.actions)} steps; the set "
-              f"{'died out at step ' + str(mgr.exhausted_step) if mgr.exhausted_step else 'survived'}; "
-              f"{wall:.2f} s as run")
-    # where the set survives: 10-node worlds (the paper's Fig. 17 setting), N = 100
-    for i in range(5):
-        spent, count, _, _ = replay_timed(log_of(f"paper-10-1.6:{i}", i, feat))
-        full_time += spent
-        full_steps += count
-    per_step = full_time / max(1, full_steps)
-    med = sorted(lengths)[len(lengths) // 2]
-    print(f"2. features on, 30 nodes, sigma 8, N=100: {1e3 * per_step:.3f} ms per step with 100 held "
-          f"({full_steps} such steps, mostly on paper-10-1.6); projected over the median walk to coverage ({med} steps): "
-          f"{per_step * med:.2f} s per trial (goal <= 2 s); {sum(as_run) / len(as_run):.2f} s per trial as run")
+    # Features, as trials run (LBE 0.99, HMA N = 100, omega = 2, 30-node worlds).  At
+    # sigma = 8 (a variance, as DESIGN.md fixes it) the set dies out within tens of
+    # steps on these worlds (see the closing note of issue 3), so its time says
+    # little; at sigma = 256 (standard deviation 16) most runs reach edge coverage,
+    # which is the cost the goal is about.
+    for sigma in (8.0, 256.0):
+        walls, covered = [], []
+        for i in range(8):
+            spec = TrialSpec(world=f"paper-30-1.6:{i}", strategy="lbe", strategy_options={"p": 0.99}, manager="hma",
+                             manager_options={"n": 100, "use_features": True}, seed=i,
+                             features={"sigma": sigma, "m": 4})
+            t0 = time.perf_counter()
+            r = run_trial(spec).result
+            walls.append(time.perf_counter() - t0)
+            if r.cover_step is not None and r.status == "ok":
+                covered.append((walls[-1], r.steps))
+        line = f"   sigma={sigma:g}: {len(covered)}/8 runs reached edge coverage"
+        if covered:
+            line += (f", {sum(w for w, _ in covered) / len(covered):.2f} s per such trial "
+                     f"({sum(n for _, n in covered) / len(covered):.0f} steps)")
+        print(line + f"; {sum(walls) / len(walls):.2f} s per trial as run")
+    print("2. features on, 30 nodes, N=100: the per-trial times above (goal <= 2 s per trial)")
     row = lambda v, d: v * d * 2 + v + 2 * (d + 1) + 16  # noqa: E731  part int16, deg int8, tpd int16, 4 int32
     print(f"3. bytes per held hypothesis: {per_hyp:.0f} measured at the end of the last 50-vertex run (rows are as "
           f"wide as the widest model held); a row at 50 vertices of degree <= 8: {row(51, 8)} (goal <= 1024)")

@@ -49,7 +49,7 @@ def test_run_record_writes_a_complete_recording(tmp_path):
     events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
     assert any("edge coverage reached" in e for e in events) and any("closed model first appears" in e for e in events)
     rec = RrdReader(str(rrd)).recordings()[0]
-    assert rec.application_id == "topobench" if hasattr(rec, "application_id") else True
+    assert rec.application_id == "topobench"
     assert len(RrdReader(str(rrd)).blueprints()) == 1
     hyp = _column(rrd, "/hypotheses/0", "GraphNodes:node_ids")
     assert hyp and any(n.startswith("p") for n in hyp[0][1])  # pending gateways drawn at the start
