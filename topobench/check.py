@@ -63,6 +63,11 @@ class Report:
         self.checks.append(Check(name, ok, detail))
         return ok
 
+    def timing(self, seconds: list[float]) -> None:
+        if seconds:
+            self.step_us_mean = 1e6 * sum(seconds) / len(seconds)
+            self.step_us_max = 1e6 * max(seconds)
+
     def to_json(self) -> dict[str, Any]:
         return {"entry": self.entry, "kind": self.kind, "plugin": self.plugin, "ok": self.ok,
                 "step_us_mean": self.step_us_mean, "step_us_max": self.step_us_max,
@@ -87,16 +92,21 @@ def _deadline(seconds: float) -> Iterator[None]:
         signal.signal(signal.SIGALRM, old)
 
 
-def _build(rep: Report, entry: Entry) -> Any:
-    """The entry's options and a fresh instance, or None (with the failure reported)."""
+def _start(entry: Entry, protocol: type, implements: str) -> tuple[Report, Any, Any]:
+    """A report with the option, factory and protocol checks done, the options and
+    a fresh instance — or ``None`` for both when a check failed."""
+    rep = Report(entry.name, entry.kind, entry.plugin)
     opts = _check_options(rep, entry)
     if opts is None:
-        return None
+        return rep, None, None
     try:
-        return opts, entry.create(opts)
+        inst = entry.create(opts)
     except Exception as e:  # noqa: BLE001
         rep.add(f"factory builds a {entry.kind}", False, one_line(e))
-        return None
+        return rep, None, None
+    ok = isinstance(inst, protocol)
+    rep.add(f"implements {implements}", ok, "" if ok else f"{type(inst).__name__} lacks part of it")
+    return (rep, opts, inst) if ok else (rep, None, None)
 
 
 def _check_options(rep: Report, entry: Entry) -> BaseModel | None:
@@ -158,13 +168,8 @@ def _walk(entry: Entry, opts: BaseModel, world: Any, seed: int, times: list[floa
 
 
 def check_strategy(entry: Entry) -> Report:
-    rep = Report(entry.name, "strategy", entry.plugin)
-    built = _build(rep, entry)
-    if built is None:
-        return rep
-    opts, inst = built
-    if not rep.add("implements reset(seed) and act(observation, belief)", isinstance(inst, Strategy),
-                   "" if isinstance(inst, Strategy) else f"{type(inst).__name__} lacks reset or act"):
+    rep, opts, inst = _start(entry, Strategy, "reset(seed) and act(observation, belief)")
+    if inst is None:
         return rep
     times: list[float] = []
     failures, nondet = [], []
@@ -182,19 +187,13 @@ def check_strategy(entry: Entry) -> Report:
     rep.add("valid actions on ci-tiny, hard-tree and hard-prism", not failures, "; ".join(failures[:3]))
     rep.add("same seed gives the same actions (fresh object and after a second reset)", not nondet,
             "; ".join(nondet[:3]))
-    if times:
-        rep.step_us_mean = 1e6 * sum(times) / len(times)
-        rep.step_us_max = 1e6 * max(times)
+    rep.timing(times)
     return rep
 
 
 def check_manager(entry: Entry) -> Report:
-    rep = Report(entry.name, "manager", entry.plugin)
-    built = _build(rep, entry)
-    if built is None:
-        return rep
-    opts, mgr = built
-    if not rep.add("implements start, update, ranked and held", isinstance(mgr, HypothesisManager)):
+    rep, opts, mgr = _start(entry, HypothesisManager, "start, update, ranked and held")
+    if mgr is None:
         return rep
     problems: list[str] = []
     refused: list[str] = []
@@ -235,9 +234,7 @@ def check_manager(entry: Entry) -> Report:
     rep.add("keeps hypotheses in the export format, deterministically", not problems, "; ".join(problems[:3]))
     if refused:
         rep.add("refuses past its cap with TreeTooLargeError (allowed)", True, ", ".join(refused))
-    if times:
-        rep.step_us_mean = 1e6 * sum(times) / len(times)
-        rep.step_us_max = 1e6 * max(times)
+    rep.timing(times)
     return rep
 
 
