@@ -208,7 +208,7 @@ def compete(
     executor: str = typer.Option("local", "--executor", help="local (process pool) or dask"),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: a LocalCluster)"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials (default: one per core)"),
-    results: Optional[Path] = typer.Option(None, "--results", help="results file (default leaderboards/<name>.results.jsonl)"),
+    results: Optional[Path] = typer.Option(None, "--results", help="results file (default results/<name>.jsonl)"),
     out_dir: Path = typer.Option(Path("leaderboards"), "--out", help="where the leaderboard .json and .md go"),
     track: list[str] = typer.Option([], "--track", help="only these tracks (repeatable)"),
     entry: list[str] = typer.Option([], "--entry", help="only these entries (repeatable)"),
@@ -225,7 +225,7 @@ def compete(
 
     reg = _registry()
     comp = load_competition(competition)
-    res_path = results or out_dir / f"{comp.name}.results.jsonl"
+    res_path = results or Path("results") / f"{comp.name}.jsonl"
     log = err if as_json else out
     from .harness.compete import RecordPlan
 

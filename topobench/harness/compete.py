@@ -116,6 +116,7 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
                 pass
     env = leaderboard.environment()
     mp = meta_path(results)
+    mp.parent.mkdir(parents=True, exist_ok=True)
     mp.write_text(json.dumps(env, indent=1) + "\n")
     records = [store.get(t.key) for t in tasks]
     board = leaderboard.build([r for r in records if r is not None], env)
