@@ -269,6 +269,25 @@ def leaderboard_cmd(
             out.print(t)
 
 
+@app.command()
+def reproduce(
+    names: list[str] = typer.Argument(None, help="experiments (default: all implemented): fig8 fig11 fig12 table2 "
+                                                 "fig16 fig17 table4 fig14"),
+    quick: bool = typer.Option(False, "--quick", help="reduced trial counts: minutes instead of the paper's counts"),
+    report: Path = typer.Option(Path("leaderboards/paper-reproduction.md"), "--out", help="the report"),
+    results: Path = typer.Option(Path("results/reproduce"), "--results", help="folder of resumable results"),
+    executor: str = typer.Option("local", "--executor", help="local or dask"),
+    workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials"),
+) -> None:
+    """Re-run the paper's experiments and write a report beside the paper's numbers (resumable)."""
+    from .reproduce.report import reproduce as run_reproduce
+
+    _registry()
+    console = out
+    path = run_reproduce(list(names or []), quick, report, results, console, executor, workers)
+    console.print(f"wrote {path}", markup=False)
+
+
 def main() -> None:
     try:
         app(standalone_mode=True)

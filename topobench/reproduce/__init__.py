@@ -1,0 +1,171 @@
+"""``topobench reproduce``: the paper's §V experiments re-run with this engine.
+
+Each experiment is a grid of trials (:class:`~topobench.protocols.TrialSpec`
+plus the labels it is grouped by) run through the competition machinery —
+the same isolated trial processes, executors and resumable results store
+(``results/reproduce/<name>.jsonl``) — and a summary: per group, the solved
+fraction with a 95% bootstrap CI and cover-time statistics, printed beside the
+paper's numbers in ``leaderboards/paper-reproduction.md`` (plots when the
+``report`` extra, matplotlib, is installed).
+
+``quick=True`` shrinks every grid (fewer worlds and seeds) so each experiment
+runs in seconds to minutes; the default is the paper's trial counts.
+
+Implemented: Fig. 8, Fig. 11, Fig. 12, Table II, Fig. 16, Fig. 17, Table IV,
+Fig. 14.  Not yet: Table I (two-phase: HMA at the memory DST used), Fig. 13
+(N doubled until the truth is retained) and Table III (statistics of the
+unpruned tree), which need trial kinds other than a TrialSpec.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from ..competitions import Task, trial_seed
+from ..protocols import TrialSpec
+
+Grid = list[tuple[dict[str, Any], TrialSpec]]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    paper: str                         #: the paper's numbers / claim, as text for the report
+    group_by: tuple[str, ...]          #: label keys a row of the summary is keyed by
+    grid: Callable[[bool], Grid]       #: quick -> trials
+    x: str | None = None               #: label plotted on the x axis (None: no plot)
+    series: str | None = None          #: label distinguishing plotted lines
+    y: str = "solved"                  #: the summary column plotted: solved (with CIs) or median_cover
+
+
+def _spec(world: str, seed: int, strategy: str = "lbe", p: float | None = 0.99, n: int = 100,
+          features: float | None = None, omega: float = 2.0, stop: str = "cover:20000",
+          recover: bool = False) -> TrialSpec:
+    s_opts = {"p": p} if strategy == "lbe" and p is not None else {}
+    m_opts: dict[str, Any] = {"n": n, "recover": True} if recover else {"n": n}
+    feats = None
+    if features is not None:
+        m_opts.update(use_features=True, omega=omega)
+        feats = {"sigma": features, "m": 4}
+    return TrialSpec(world=world, strategy=strategy, strategy_options=s_opts, manager="hma", manager_options=m_opts,
+                     stop=stop, features=feats, seed=seed)
+
+
+def _worlds(suite: str, count: int, repeats: int = 1) -> list[tuple[str, int, int]]:
+    return [(f"{suite}:{i}", i, r) for i in range(count) for r in range(repeats)]
+
+
+def fig8(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    out: Grid = []
+    suites = ["paper-10-1.2", "paper-10-1.4", "paper-10-1.6", "paper-10-1.8", "paper-10-2.0"]
+    suites += [] if quick else ["paper-30-1.2", "paper-30-1.4", "paper-30-1.6"]
+    for suite in suites:
+        for strat in ("bft", "bfet", "lbe"):
+            if strat == "bfet" and suite.startswith("paper-30"):
+                continue  # the paper: BFET's cover time is prohibitive at 30 nodes
+            for w, i, r in _worlds(suite, k):
+                out.append(({"suite": suite, "strategy": strat}, _spec(w, trial_seed(8, suite, i, r), strat)))
+    return out
+
+
+def fig11(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    ps = (0.5, 0.8, 0.9, 0.99) if quick else (0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+    return [({"suite": s, "p": p}, _spec(w, trial_seed(11, s, i, r), p=p, n=10))
+            for s in ("paper-10-1.2", "paper-10-1.6") for p in ps for w, i, r in _worlds(s, k)]
+
+
+def fig12(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    ns = (1, 5, 20, 100) if quick else (1, 2, 5, 10, 20, 50, 100, 200)
+    return [({"suite": "paper-10-1.6", "n": n}, _spec(w, trial_seed(12, "paper-10-1.6", i, r), n=n))
+            for n in ns for w, i, r in _worlds("paper-10-1.6", k)]
+
+
+def table2(quick: bool) -> Grid:
+    worlds, reps = (20, 5) if quick else (100, 100)
+    return [({"suite": "paper-10-1.6"}, _spec(w, trial_seed(2, "paper-10-1.6", i, r), n=10))
+            for w, i, r in _worlds("paper-10-1.6", worlds, reps)]
+
+
+def fig16(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    rows: Grid = []
+    for suite in ("paper-10-1.2", "paper-10-1.6"):
+        for strat, p in (("bft", None), ("bfet", None), ("lbe", 0.9), ("lbe", 0.95), ("lbe", 0.99)):
+            label = strat if p is None else f"lbe p={p}"
+            for w, i, r in _worlds(suite, k):
+                # cover time does not depend on the manager; a small N that recovers by
+                # doubling keeps the walk going to coverage whatever happens to the set
+                rows.append(({"suite": suite, "strategy": label},
+                             _spec(w, trial_seed(16, suite, i, r), strat, p, n=4, recover=True)))
+    return rows
+
+
+def fig17(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    s = "paper-10-1.6"
+    rows: Grid = [({"panel": "a: N=8, omega=2", "sigma": sigma},
+                   _spec(w, trial_seed(17, s, i, r), p=0.9, n=8, features=sigma, omega=2.0))
+                  for sigma in ((1.0, 8.0, 64.0) if quick else (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0))
+                  for w, i, r in _worlds(s, k)]
+    rows += [({"panel": "b: N=20, sigma=8", "omega": om},
+              _spec(w, trial_seed(170, s, i, r), p=0.9, n=20, features=8.0, omega=om))
+             for om in ((1.5, 3.0) if quick else (1.0, 1.5, 2.0, 3.0, 5.0, 10.0))
+             for w, i, r in _worlds(s, k)]
+    return rows
+
+
+def table4(quick: bool) -> Grid:
+    k = 3 if quick else 10
+    return [({"sigma": sigma}, _spec(w, trial_seed(4, "paper-30-1.6", i, r), features=sigma))
+            for sigma in (4.0, 8.0, 16.0) for w, i, r in _worlds("paper-30-1.6", k)]
+
+
+def fig14(quick: bool) -> Grid:
+    world = "ci-tiny:6" if quick else "paper-50-1.2:0"
+    return [({"run": "N=1000, no features"}, _spec(world, 14, n=1000)),
+            ({"run": "N=8, sigma=4"}, _spec(world, 14, n=8, features=4.0))]
+
+
+EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
+    Experiment("fig8", "Fig. 8 — fraction solved vs edge/node ratio (N = 100, to edge coverage)",
+               "10 nodes: every strategy > 97% at ratio 1.2 and > 92% at 1.4; LBE retained the truth in 478 of 500 "
+               "trials (476 ranked first); BFET not run at 30 nodes.", ("suite", "strategy"), fig8, "suite", "strategy"),
+    Experiment("fig11", "Fig. 11 — LBE's p vs fraction solved and cover time (N = 10, 10 nodes)",
+               "Higher p solves more graphs but covers more slowly and more variably; the problem gets harder and "
+               "cover time grows with density.", ("suite", "p"), fig11, "p", "suite"),
+    Experiment("fig12", "Fig. 12 — fraction solved vs N (LBE p = 0.99, paper-10-1.6)",
+               "Too small an N discards the true map more often; solved fraction rises with N.", ("suite", "n"),
+               fig12, "n", "suite"),
+    Experiment("table2", "Table II — rank of the true graph (LBE, N = 10, 10 nodes, ratio 1.6)",
+               "7027 of 10 000 trials solved, 99.5% of them with the true graph ranked first.", ("suite",), table2),
+    Experiment("fig16", "Fig. 16 — steps to edge coverage per strategy",
+               "LBE's cover time rises steeply as p -> 1; BFET covers slowly.", ("suite", "strategy"), fig16,
+               "strategy", "suite", y="median_cover"),
+    Experiment("fig17", "Fig. 17 — features: sigma and omega sweeps (10 nodes, ratio 1.6, LBE p = 0.9)",
+               "(a) N = 8, omega = 2: low sigma performs badly, informative features help markedly; (b) N = 20, "
+               "sigma = 8: omega must exceed 1; large omega costs more computation.", ("panel", "sigma", "omega"),
+               fig17),
+    Experiment("table4", "Table IV — 30-node graphs, ratio 1.6, with features (N = 100)",
+               "Solved 0.2 / 0.5 / 1.0 of 10 at sigma 4 / 8 / 16; none without features; took 29 h.", ("sigma",),
+               table4, "sigma"),
+    Experiment("fig14", "Fig. 14 — a 50-node graph (ratio 1.2, LBE p = 0.99)",
+               "Solved with N = 1000, edge coverage at step 3918, in under an hour (MATLAB); with features "
+               "(sigma = 4) N = 8 suffices.", ("run",), fig14),
+]}
+
+
+def tasks_of(exp: Experiment, quick: bool) -> list[Task]:
+    out = []
+    for labels, spec in exp.grid(quick):
+        ident = {"experiment": exp.name, "quick": quick, "labels": labels, "spec": spec.model_dump(mode="json")}
+        key = hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+        out.append(Task(key=key, ident=ident, spec=spec))
+    return out
