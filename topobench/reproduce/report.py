@@ -140,7 +140,11 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
     lines = [f"## {exp.title}", "", f"*Run:* {'quick (reduced trial counts)' if quick else 'full (the paper’s counts)'}, "
              f"{sum(r['trials'] for r in rows)} trials.", "", f"*Paper:* {exp.paper}", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for r in sorted(rows, key=lambda r: tuple(str(r.get(k)) for k in exp.group_by)):
+    def order(r: dict[str, Any]) -> tuple:
+        return tuple((0, v, "") if isinstance(v, (int, float)) else (1, 0, str(v)) for v in
+                     (r.get(k) for k in exp.group_by))
+
+    for r in sorted(rows, key=order):
         cells = []
         for c in cols:
             v = r.get(c)
