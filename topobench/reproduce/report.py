@@ -126,6 +126,11 @@ DIFFERENCES: dict[str, str] = {
              "diagonal element of the covariance matrix ... is set to sigma') a pair of singleton vertices closer "
              "than 2 in feature space already gives theta > omega = 2.  The paper's curves fit sigma being a "
              "standard deviation.",
+    "table2": "The true graph is ranked first in 95.8% of solved trials against the paper's 99.5%.  Checked on "
+              "the first 12 solved trials with rank 2: in 9 the model ranked above it is another closed 10-vertex "
+              "model, an exact tie in h_w that our tie rule (parent rank, then candidate order) puts first, and in "
+              "3 a 9-vertex open model, which the heuristic prefers by design.  The paper does not say how it "
+              "breaks ties.  The solved fraction (0.74 against 0.70) is a little above the paper's; not explained.",
     "table4": "Fewer 30-node graphs solved than the paper at every sigma, for the reason given under Fig. 17 (the "
               "feature sets of 30 vertices contain close singleton pairs far more often at a variance of sigma "
               "than at a standard deviation of sigma); at sigma = 256 (standard deviation 16) 3 of 8 runs survive "
