@@ -78,8 +78,9 @@ def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> 
     for name in reg.names("suite"):
         e = reg.get("suite", name)
         s = e.create()
-        nv = [w.n for w in s.worlds] if hasattr(s, "worlds") else [s[i].n for i in range(len(s))]
-        ne = [w.n_edges for w in s.worlds] if hasattr(s, "worlds") else [s[i].n_edges for i in range(len(s))]
+        worlds = [s[i] for i in range(len(s))]
+        nv = [w.n for w in worlds]
+        ne = [w.n_edges for w in worlds]
         rows.append({"name": name, "plugin": e.plugin, "version": s.version, "worlds": len(s),
                      "vertices": [min(nv), max(nv)], "edges": [min(ne), max(ne)], "sha256": s.sha256})
     if as_json:

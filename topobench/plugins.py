@@ -162,8 +162,3 @@ def registry() -> Registry:
     if _REGISTRY is None:
         _REGISTRY = load_registry()
     return _REGISTRY
-
-
-def reset_registry() -> None:
-    global _REGISTRY
-    _REGISTRY = None

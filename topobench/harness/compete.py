@@ -105,9 +105,9 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
-    records = record.upfront(todo) if record else {}
+    recordings = record.upfront(todo) if record else {}
     if todo:
-        failed = _run(todo, store, limits, console, executor, workers, scheduler, records)
+        failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings)
     if record is not None and record.mode == "failed":
         bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
         if bad:
@@ -124,11 +124,13 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     return CompeteOutcome(board, len(todo), skipped, failed, files)
 
 
-def _run(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
-         workers: int | None, scheduler: str | None, records: dict[str, Any]) -> int:
+def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
+                      workers: int | None, scheduler: str | None, recordings: dict[str, Any]) -> int:
+    """Run ``todo``, appending each result to ``store`` as it arrives, with progress
+    on ``console``; returns how many failed (also used by ``reproduce``)."""
     failed = 0
     t0 = time.monotonic()
-    stream = run_tasks(executor, todo, limits, workers, scheduler, records)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

@@ -32,6 +32,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any
 
+from ..errors import one_line
 from ..protocols import TrialResult, TrialSpec
 
 STDERR_TAIL = 2000
@@ -88,8 +89,7 @@ def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tup
         payload = TrialResult(status="oom", reason="the trial ran out of memory (MemoryError)").model_dump()
     except BaseException as exc:  # noqa: BLE001 - report anything as the trial's error
         traceback.print_exc()
-        line = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-        payload = TrialResult(status="error", reason=f"trial failed: {line}").model_dump()
+        payload = TrialResult(status="error", reason=f"trial failed: {one_line(exc)}").model_dump()
     payload["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     sys.stderr.flush()
     conn.send(payload)

@@ -34,7 +34,7 @@ from ..plugins import Registry, registry
 from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
 from ..robot import Robot, check_action
 from ..scoring import any_isomorphic, true_rank
-from ..stop import parse_stop
+from ..stop import StopRule, parse_stop
 from ..worlds.features import draw_feature_means
 from ..worlds.world import World
 from .worlds import resolve_world
@@ -54,7 +54,6 @@ class TrialObserver(Protocol):
 class TrialOutcome:
     result: TrialResult
     log: ObservationLog
-    world_hash: str
     ranked: list[dict[str, Any]] = field(default_factory=list, repr=False)
     traceback: str | None = None  #: the full traceback when a plugin raised
 
@@ -74,31 +73,34 @@ def trial_seeds(seed: int) -> tuple[int, np.random.Generator, np.random.Generato
     return int(s_strategy.generate_state(1)[0]), np.random.default_rng(s_means), np.random.default_rng(s_noise)
 
 
+def _stage(spec: TrialSpec, reg: Registry, world: World | None) -> tuple[World, Robot, int]:
+    """The world (with the trial's feature means), the robot at its start and
+    the strategy's seed — the same for a trial and a bare walk."""
+    if world is None:
+        world = resolve_world(spec.world, reg)
+    strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
+    if spec.features is not None:
+        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
+    return world, Robot(world, 0, feature_rng=noise_rng), strategy_seed
+
+
 def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = None
-            ) -> tuple[World, str, Any, Any]:
+            ) -> tuple[StopRule, World, Robot, int, Any, Any]:
     """Resolve and validate everything a trial needs before it starts (so bad
     names and options fail fast, as one-line errors)."""
     reg = reg or registry()
-    parse_stop(spec.stop)
+    stop = parse_stop(spec.stop)
     s_entry = reg.get("strategy", spec.strategy)
     m_entry = reg.get("manager", spec.manager)
     s_opts = s_entry.make_options(spec.strategy_options)
     m_opts = m_entry.make_options(spec.manager_options)
-    if world is None:
-        world, whash = resolve_world(spec.world, reg)
-    else:
-        whash = world.sha256()
-    return world, whash, s_entry.create(s_opts), m_entry.create(m_opts)
+    world, robot, strategy_seed = _stage(spec, reg, world)
+    return stop, world, robot, strategy_seed, s_entry.create(s_opts), m_entry.create(m_opts)
 
 
 def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None = None,
               observer: TrialObserver | None = None) -> TrialOutcome:
-    world, whash, strategy, manager = prepare(spec, reg, world)
-    stop = parse_stop(spec.stop)
-    strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
-    if spec.features is not None:
-        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
-    robot = Robot(world, 0, feature_rng=noise_rng)
+    stop, world, robot, strategy_seed, strategy, manager = prepare(spec, reg, world)
     obs = robot.observe()
     observations, actions = [obs], []
     status, reason, tb, halted = "ok", None, None, False
@@ -161,7 +163,7 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
     if observer is not None:
         observer.on_end(result, robot, manager)
     log = ObservationLog.model_construct(observations=observations, actions=actions)
-    return TrialOutcome(result, log, whash, ranked, tb)
+    return TrialOutcome(result, log, ranked, tb)
 
 
 def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
@@ -169,14 +171,9 @@ def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
     (the strategy sees an empty belief).  Benchmarks and experiments use it to
     replay one walk through several managers or engines."""
     reg = reg or registry()
-    parse_stop(spec.stop)
-    world, _ = resolve_world(spec.world, reg)
     strategy = reg.get("strategy", spec.strategy).create(spec.strategy_options)
     stop = parse_stop(spec.stop)
-    strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
-    if spec.features is not None:
-        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
-    robot = Robot(world, 0, feature_rng=noise_rng)
+    _, robot, strategy_seed = _stage(spec, reg, None)
     strategy.reset(strategy_seed)
     obs = robot.observe()
     observations, actions = [obs], []

@@ -18,15 +18,13 @@ def split_ref(ref: str) -> tuple[str, int] | None:
     return name, int(idx)
 
 
-def resolve_world(ref: str, reg: Registry | None = None) -> tuple[World, str]:
-    """The world and the identity (suite hash or file hash) a result records."""
+def resolve_world(ref: str, reg: Registry | None = None) -> World:
+    """The world a trial's ``world`` field names."""
     path = Path(ref)
     if path.is_file():
-        w = load_world(path)
-        return w, w.sha256()
+        return load_world(path)
     parsed = split_ref(ref)
     if parsed is None:
         raise WorldError(f"world {ref!r}: no such file, and not of the form SUITE:INDEX")
     name, idx = parsed
-    suite = (reg or registry()).get("suite", name).create()
-    return suite[idx], suite.sha256
+    return (reg or registry()).get("suite", name).create()[idx]

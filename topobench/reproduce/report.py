@@ -9,8 +9,7 @@ from typing import Any
 
 from rich.console import Console
 
-from ..harness.compete import FAILED, record_of
-from ..harness.executors import run_tasks
+from ..harness.compete import run_with_progress
 from ..harness.isolation import Limits
 from ..harness.store import ResultsStore
 from ..leaderboard import environment, solved_ci
@@ -27,9 +26,7 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     todo = [t for t in tasks if t.key not in store]
     console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
     if todo:
-        from ..harness.compete import _run
-
-        _run(todo, store, LIMITS, console, executor, workers, scheduler, {})
+        run_with_progress(todo, store, LIMITS, console, executor, workers, scheduler, {})
     return [store.get(t.key) for t in tasks if store.get(t.key) is not None]  # type: ignore[misc]
 
 
@@ -189,5 +186,3 @@ def reproduce(names: list[str], quick: bool, out: Path, results_dir: Path, conso
         sections.append(section(exp, quick, rows, image, out.parent))
     return write_report(sections, out)
 
-
-__all__ = ["FAILED", "record_of", "reproduce", "run_experiment", "summarise"]
