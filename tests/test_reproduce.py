@@ -46,3 +46,130 @@ def test_quick_grids_are_smaller_and_keys_unique():
         quick, full = tasks_of(exp, True), tasks_of(exp, False)
         assert 0 < len(quick) <= len(full)
         assert len({t.key for t in full}) == len(full)
+
+
+# -- the trial kinds of Table I, Fig. 13 and Table III ------------------------------------------------
+
+from topobench.harness.isolation import Limits, run_isolated  # noqa: E402
+from topobench.harness.trial import run_trial  # noqa: E402
+from topobench.protocols import TrialSpec  # noqa: E402
+from topobench.reproduce import kinds  # noqa: E402
+from topobench.reproduce.report import _aggregate  # noqa: E402
+
+
+def _kind_spec(world, strategy="bft", manager="hma", manager_options=None, stop="cover:20000", seed=5, **s_opts):
+    return TrialSpec(world=world, strategy=strategy, strategy_options=s_opts, manager=manager,
+                     manager_options=manager_options or {}, stop=stop, seed=seed)
+
+
+@pytest.mark.parametrize("world", ["paper-10-1.4:2", "paper-10-1.6:4", "hard-prism:1"])
+def test_table1_kind_agrees_with_plain_dst_and_hma_trials_on_the_same_walk(world):
+    spec = _kind_spec(world, manager="dst", manager_options={"cap": 500_000})
+    res = kinds.table1(spec)
+    dst = run_trial(spec).result  # BFT ignores the belief, so the plain trial walks the same walk
+    assert res.measures["dst_memory"] == dst.max_hypotheses > 1
+    assert res.measures["dst_solved"] == dst.solved and res.measures["dst_rank"] == dst.rank
+    hma = run_trial(spec.model_copy(update={"manager": "hma",
+                                            "manager_options": {"n": dst.max_hypotheses}})).result
+    assert res.measures["hma_solved"] == hma.solved == res.solved and res.rank == hma.rank
+    assert res.cover_step == dst.cover_step == res.steps
+
+
+@pytest.mark.parametrize("world,strategy,opts", [("paper-10-1.2:3", "bft", {}), ("paper-20-1.2:1", "lbe", {"p": 0.99}),
+                                                 ("paper-10-1.6:0", "lbe", {"p": 0.99})])
+def test_fig13_kind_finds_the_smallest_power_of_two_that_keeps_the_truth(world, strategy, opts):
+    spec = _kind_spec(world, strategy, manager_options={"n": 1}, **opts)
+    res = kinds.fig13(spec)
+    n = res.measures["n_needed"]
+    assert res.solved and n is not None and n & (n - 1) == 0 and res.measures["wall_total_s"] > 0
+
+    def solved_at(k):
+        return run_trial(spec.model_copy(update={"manager_options": {"n": k}})).result.solved
+
+    assert solved_at(n) and (n == 1 or not solved_at(n // 2))
+
+
+def test_fig13_kind_gives_up_at_its_cap(monkeypatch):
+    monkeypatch.setattr(kinds, "FIG13_N_MAX", 2)
+    res = kinds.fig13(_kind_spec("paper-20-1.2:0", manager_options={"n": 1}))  # BFT needs far more than N = 2
+    assert not res.solved and res.measures["n_needed"] is None and res.measures["n_tried"] == 2
+
+
+@pytest.mark.parametrize("first,level,coverage,normalized", [
+    # Fig. 6 on a 6-cycle walked around: after 3 moves, {triangle (3 vertices), open path (4)}, 4 vertices seen;
+    # after 4 moves, the triangle's one child (3) then the path's (a 4-cycle, 4; a 5-path, 5), 5 vertices seen
+    (2, 3, 4, 3.5 / 4), (3, 4, 5, 4.0 / 5)])
+def test_table3_kind_by_hand_on_fig6(monkeypatch, first, level, coverage, normalized):
+    monkeypatch.setattr(kinds, "FIRST", first)
+    res = kinds.table3(_kind_spec("hard-cycle:0", "lbe", "full", stop="steps:50", p=0.9))
+    assert res.measures == {"coverage": coverage, "normalized_size": pytest.approx(normalized),
+                            "mean_size": pytest.approx(normalized * coverage), "level": level}
+
+
+def test_table3_kind_counts_a_whole_level_as_the_fast_engine_exports_it(monkeypatch):
+    """With FIRST set to the size of the first level holding more than 20 models, the
+    first FIRST generated are that whole level: their mean size must equal the fast
+    engine's export of it, and coverage the distinct vertices the robot stood on."""
+    from topobench.harness.trial import record_walk
+    from topobench.harness.worlds import resolve_world
+    from topobench.mapping.managers import FullOptions, policy_for, replay
+    from topobench.robot import Robot
+
+    spec = _kind_spec("paper-10-1.6:7", "bfet", "full", stop="steps:60")
+    log = record_walk(spec)
+    sizes, _, _ = replay(policy_for("full", FullOptions()), "fast", log.observations, log.actions)
+    level = next(t for t, k in enumerate(sizes) if k > 20)
+    _, _, eng = replay(policy_for("full", FullOptions()), "fast", log.observations[:level + 1], log.actions[:level])
+    robot = Robot(resolve_world(spec.world), 0)
+    seen = {robot.vertex}
+    for a in log.actions[:level]:
+        robot.move(a)
+        seen.add(robot.vertex)
+    monkeypatch.setattr(kinds, "FIRST", sizes[level])
+    res = kinds.table3(spec)
+    mean = sum(h["vertices"] for h in eng.export()) / len(eng)
+    assert res.measures["level"] == level and res.measures["coverage"] == len(seen)
+    assert res.measures["mean_size"] == pytest.approx(mean) and res.max_hypotheses == sizes[level]
+
+
+def test_a_task_kind_runs_isolated_and_a_bad_kind_is_the_trials_error():
+    spec = _kind_spec("paper-10-1.2:0", manager="dst", manager_options={"cap": 500_000})
+    out = run_isolated(spec, Limits(120, 2048), kind="topobench.reproduce.kinds:table1")
+    assert out["status"] == "ok" and out["measures"] == kinds.table1(spec).measures and out["peak_rss"] > 0
+    bad = run_isolated(spec, Limits(120, 2048), kind="topobench.reproduce.kinds:nope")
+    assert bad["status"] == "error" and "trial kind 'topobench.reproduce.kinds:nope'" in bad["reason"]
+
+
+def test_measures_aggregate_booleans_as_fractions_and_numbers_over_known_values():
+    rs = [{"measures": {"ok": True, "n": 4}}, {"measures": {"ok": False, "n": None}}, {"measures": {"ok": True, "n": 16}},
+          {"measures": None}]
+    ok = _aggregate("ok", rs)
+    assert ok["ok"] == pytest.approx(2 / 3) and ok["ok_ci"][0] < 2 / 3 < ok["ok_ci"][1]
+    n = _aggregate("n", rs)
+    assert (n["n"], n["n_median"], n["n_max"]) == (10.0, 10.0, 16.0) and n["n_sd"] == pytest.approx(8.485, abs=1e-3)
+    assert n["n_ci"][0] >= 4 and n["n_ci"][1] <= 16
+    assert _aggregate("missing", rs) == {}
+
+
+def test_the_report_puts_the_papers_number_in_the_row_beside_ours():
+    exp = EXPERIMENTS["table1"]
+    recs = [{"labels": {"suite": "paper-10-1.4"},
+             "result": {"status": "ok", "solved": h, "rank": 1 if h else None, "cover_step": 50, "wall_s": 0.1,
+                        "measures": {"dst_memory": m, "dst_solved": d, "hma_solved": h}}}
+            for m, d, h in [(100, True, True), (300, False, True)]]
+    [row] = summarise(exp, recs)
+    assert row["dst_memory"] == 200 and row["dst_solved"] == 0.5 and row["hma_solved"] == 1.0
+    text = section(exp, False, [row], None, None)
+    assert "| paper-10-1.4 | memory 157.9; solved 0.77 DST, 0.90 HMA | 2 | 200.0 | 200 | 300 | 0.50 |" in text
+
+
+def test_executors_pass_a_tasks_kind_through_local_and_dask_entry_points():
+    from topobench.competitions import Task
+    from topobench.harness.executors import dask_trial, run_tasks
+
+    spec = _kind_spec("paper-10-1.2:1", manager="dst", manager_options={"cap": 500_000})
+    kind = "topobench.reproduce.kinds:table1"
+    want = kinds.table1(spec).measures
+    [(_, local)] = list(run_tasks("local", [Task(key="k", ident={}, spec=spec, kind=kind)], Limits(120, 2048), 1))
+    assert local["measures"] == want
+    assert dask_trial(spec.model_dump_json(), 120, 2048, None, kind)["measures"] == want

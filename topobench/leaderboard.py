@@ -18,7 +18,7 @@ import json
 import platform
 import statistics
 from collections import Counter, defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -32,7 +32,8 @@ CI_LEVEL = 0.95
 N_RESAMPLES = 2000
 
 
-def solved_ci(values: list[bool]) -> tuple[float, float]:
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """95% percentile-bootstrap CI of the mean (of booleans: the solved fraction), seeded."""
     data = np.asarray(values, dtype=float)
     if len(data) == 0:
         return (float("nan"), float("nan"))
@@ -49,7 +50,7 @@ def entry_row(entry: str, plugin: str, version: str, results: list[dict[str, Any
     solved = [bool(r["solved"]) for r in results]
     covers = [r["cover_step"] for r in results if r.get("cover_step") is not None]
     rss = [r["peak_rss"] for r in results if r.get("peak_rss")]
-    lo, hi = solved_ci(solved)
+    lo, hi = mean_ci(solved)
     steps = [r.get("steps", 0) for r in results]
     return {
         "entry": entry, "plugin": plugin, "version": version, "trials": len(results),

@@ -191,3 +191,6 @@ class TrialResult(BaseModel):
     wall_s: float = 0.0
     reason: str | None = None
     stderr_tail: str | None = None
+    #: what a trial *kind* other than a plain trial measured (``topobench reproduce``'s
+    #: Table I, Fig. 13, Table III), keyed by measure name; None for plain trials
+    measures: dict[str, Any] | None = None

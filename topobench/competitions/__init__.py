@@ -89,12 +89,20 @@ def load_competition(name_or_path: str) -> Competition:
 
 
 class Task(BaseModel):
-    """One trial of a competition, with the identity its record is keyed by."""
+    """One trial of a competition, with the identity its record is keyed by.
+
+    ``kind`` names the function that runs it, as ``"module:function"`` taking the
+    :class:`TrialSpec` and returning a :class:`TrialResult`; None (every
+    competition trial) is :func:`topobench.harness.trial.run_trial`.  Experiments
+    whose unit is not a plain trial (``topobench reproduce``'s Table I, Fig. 13,
+    Table III) use it to run under the same isolation, executors and store.
+    """
 
     model_config = ConfigDict(frozen=True)
     key: str
     ident: dict[str, Any]
     spec: TrialSpec
+    kind: str | None = None
 
 
 __all__ = ["Competition", "SuitePlan", "Task", "Track", "load_competition", "shipped_names", "trial_seed"]

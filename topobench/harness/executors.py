@@ -35,7 +35,8 @@ def default_workers() -> int:
 Record = tuple[str, str, int] | None
 
 
-def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Record = None) -> dict[str, Any]:
+def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Record = None,
+               kind: str | None = None) -> dict[str, Any]:
     """The task a Dask worker runs (importable by name, as Dask requires).
 
     Dask starts its worker processes as daemons, and multiprocessing refuses
@@ -51,13 +52,13 @@ def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Reco
     if proc.daemon:
         proc._config["daemon"] = False  # type: ignore[attr-defined]
 
-    return run_isolated(TrialSpec.model_validate_json(spec_json), Limits(time_limit_s, memory_mb), record)
+    return run_isolated(TrialSpec.model_validate_json(spec_json), Limits(time_limit_s, memory_mb), record, kind)
 
 
 def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record]
               ) -> Iterator[tuple[Task, dict[str, Any]]]:
     with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {pool.submit(run_isolated, t.spec, limits, records.get(t.key)): t for t in tasks}
+        futs = {pool.submit(run_isolated, t.spec, limits, records.get(t.key), t.kind): t for t in tasks}
         try:
             for f in as_completed(futs):
                 yield futs[f], f.result()
@@ -82,7 +83,7 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
     try:
         futs = client.map(dask_trial, [t.spec.model_dump_json() for t in tasks],
                           [limits.time_limit_s] * len(tasks), [limits.memory_mb] * len(tasks),
-                          [records.get(t.key) for t in tasks], pure=False)
+                          [records.get(t.key) for t in tasks], [t.kind for t in tasks], pure=False)
         index = {f.key: t for f, t in zip(futs, tasks)}
         for f in dask_completed(futs):
             yield index[f.key], f.result()

@@ -22,6 +22,7 @@ take the caller down.
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing as mp
 import os
 import resource
@@ -29,6 +30,7 @@ import signal
 import sys
 import tempfile
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,7 +66,17 @@ def _vm_size() -> int:
     return 0
 
 
-def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tuple[str, str, int] | None) -> None:
+def resolve_kind(kind: str) -> Callable[[TrialSpec], TrialResult]:
+    """The function a task's ``kind`` (``"module:function"``) names."""
+    module, sep, name = kind.partition(":")
+    fn = getattr(importlib.import_module(module), name, None) if sep else None
+    if not callable(fn):
+        raise TypeError(f"trial kind {kind!r} does not name a function as module:function")
+    return fn
+
+
+def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tuple[str, str, int] | None,
+           kind: str | None) -> None:
     fd = os.open(err_path, os.O_WRONLY | os.O_TRUNC)
     os.dup2(fd, 1)  # a plugin's prints go with its stderr: both are in the tail
     os.dup2(fd, 2)
@@ -74,17 +86,21 @@ def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tup
     try:
         limit = _vm_size() + memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-        from .trial import run_trial
+        spec = TrialSpec.model_validate_json(spec_json)
+        if kind is not None:
+            payload = resolve_kind(kind)(spec).model_dump(mode="json")
+        else:
+            from .trial import run_trial
 
-        observer = None
-        if record is not None:
-            from ..recording import TrialRecorder
+            observer = None
+            if record is not None:
+                from ..recording import TrialRecorder
 
-            observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
-        outcome = run_trial(TrialSpec.model_validate_json(spec_json), observer=observer)
-        if outcome.traceback:
-            sys.stderr.write(outcome.traceback)
-        payload = outcome.result.model_dump(mode="json")
+                observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
+            outcome = run_trial(spec, observer=observer)
+            if outcome.traceback:
+                sys.stderr.write(outcome.traceback)
+            payload = outcome.result.model_dump(mode="json")
     except MemoryError:
         payload = TrialResult(status="oom", reason="the trial ran out of memory (MemoryError)").model_dump()
     except BaseException as exc:  # noqa: BLE001 - report anything as the trial's error
@@ -108,15 +124,16 @@ def _tail(path: str) -> str | None:
     return text or None
 
 
-def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, str, int] | None = None
-                 ) -> dict[str, Any]:
+def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, str, int] | None = None,
+                 kind: str | None = None) -> dict[str, Any]:
     """The trial's result as a dict (TrialResult fields plus ``peak_rss``).
-    ``record = (path, recording id, top k)`` writes a rerun recording of it."""
+    ``record = (path, recording id, top k)`` writes a rerun recording of it (plain
+    trials only); ``kind`` runs another trial function (see ``Task.kind``)."""
     ctx = _context()
     recv, send = ctx.Pipe(duplex=False)
     fd, err_path = tempfile.mkstemp(prefix="topobench-trial-", suffix=".stderr")
     os.close(fd)
-    proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path, record), daemon=True)
+    proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path, record, kind), daemon=True)
     try:
         proc.start()
         send.close()

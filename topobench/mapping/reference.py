@@ -107,10 +107,16 @@ class ReferenceEngine:
         self.policy = policy
         self.hyps = [root(degree, features)]
 
+    def candidates(self, parents: list[Hyp], r: int, d: int, f: np.ndarray | None) -> list[Hyp]:
+        """The children of ``parents`` (a level, in rank order) in generation order:
+        parent by parent, each parent's in candidate order — the order ranking ties keep,
+        and the order Table III's "first hypotheses generated" are counted in."""
+        return [c for h in parents for c in children(h, r, d, f, self.policy.multigraph)]
+
     def step(self, r: int, d: int, f: np.ndarray | None) -> int:
         """Expand every hypothesis; keep what the policy keeps.  Returns the number of candidates."""
         pol = self.policy
-        cands = [c for h in self.hyps for c in children(h, r, d, f, pol.multigraph)]
+        cands = self.candidates(self.hyps, r, d, f)
         n_cand = len(cands)
         if pol.use_features:
             cands = [c for c in cands if c.theta is None or c.theta <= pol.omega]

@@ -11,10 +11,12 @@ paper's numbers in ``leaderboards/paper-reproduction.md`` (plots when the
 ``quick=True`` shrinks every grid (fewer worlds and seeds) so each experiment
 runs in seconds to minutes; the default is the paper's trial counts.
 
-Implemented: Fig. 8, Fig. 11, Fig. 12, Table II, Fig. 16, Fig. 17, Table IV,
-Fig. 14.  Not yet: Table I (two-phase: HMA at the memory DST used), Fig. 13
-(N doubled until the truth is retained) and Table III (statistics of the
-unpruned tree), which need trial kinds other than a TrialSpec.
+All of §V: Fig. 8, Table I, Fig. 11, Fig. 12, Fig. 13, Table II, Table III,
+Fig. 16, Fig. 17, Table IV and the Fig. 14 example.  Table I, Fig. 13 and
+Table III are not one manager on one walk; their trials run a *kind*
+(:mod:`.kinds`) that replays one recorded walk through several managers, and
+report ``measures`` that the summary aggregates (fractions of booleans with a
+bootstrap CI; mean, sd and median of numbers).
 """
 
 from __future__ import annotations
@@ -40,19 +42,29 @@ class Experiment:
     grid: Callable[[bool], Grid]       #: quick -> trials
     x: str | None = None               #: label plotted on the x axis (None: no plot)
     series: str | None = None          #: label distinguishing plotted lines
-    y: str = "solved"                  #: the summary column plotted: solved (with CIs) or median_cover
+    y: tuple[str, ...] = ("solved",)   #: summary columns plotted, a panel each: solved (with CIs) or a number
+    kind: str | None = None            #: the trial kind (``.kinds``) its tasks run; None: a plain trial
+    measures: tuple[str, ...] = ()     #: keys of ``result.measures`` the summary aggregates
+    columns: tuple[str, ...] | None = None  #: the report's columns after the group labels (None: the usual ones)
+    paper_values: tuple[tuple[tuple[Any, ...], str], ...] = ()  #: (group label values, the paper's number)
+
+    def paper_value(self, row: dict[str, Any]) -> str | None:
+        key = tuple(row.get(k) for k in self.group_by)
+        return next((text for values, text in self.paper_values if values == key), None)
 
 
 def _spec(world: str, seed: int, strategy: str = "lbe", p: float | None = 0.99, n: int = 100,
           features: float | None = None, omega: float = 2.0, stop: str = "cover:20000",
-          recover: bool = False) -> TrialSpec:
+          recover: bool = False, manager: str = "hma", manager_options: dict[str, Any] | None = None) -> TrialSpec:
     s_opts = {"p": p} if strategy == "lbe" and p is not None else {}
     m_opts: dict[str, Any] = {"n": n, "recover": True} if recover else {"n": n}
+    if manager_options is not None:
+        m_opts = dict(manager_options)
     feats = None
     if features is not None:
         m_opts.update(use_features=True, omega=omega)
         feats = {"sigma": features, "m": 4}
-    return TrialSpec(world=world, strategy=strategy, strategy_options=s_opts, manager="hma", manager_options=m_opts,
+    return TrialSpec(world=world, strategy=strategy, strategy_options=s_opts, manager=manager, manager_options=m_opts,
                      stop=stop, features=feats, seed=seed)
 
 
@@ -72,6 +84,35 @@ def fig8(quick: bool) -> Grid:
             for w, i, r in _worlds(suite, k):
                 out.append(({"suite": suite, "strategy": strat}, _spec(w, trial_seed(8, suite, i, r), strat)))
     return out
+
+
+#: DST and the unpruned tree keep whole levels; Table I's largest DST level measured was ~25 000 (paper-10-1.6)
+_WIDE_CAP = 500_000
+
+
+def table1(quick: bool) -> Grid:
+    k = 10 if quick else 100
+    return [({"suite": s}, _spec(w, trial_seed(1, s, i, r), "bft", manager="dst",
+                                 manager_options={"gamma": 1.05, "c": 2.0, "cap": _WIDE_CAP}))
+            for s in ("paper-10-1.2", "paper-10-1.4", "paper-10-1.6") for w, i, r in _worlds(s, k)]
+
+
+def fig13(quick: bool) -> Grid:
+    sizes, k = ((10, 20), 5) if quick else ((10, 20, 30, 40), 100)
+    return [({"size": size, "strategy": label}, _spec(w, trial_seed(13, f"paper-{size}-1.2", i, r), strat, p,
+                                                     manager_options={"n": 1}))
+            for size in sizes for strat, p, label in (("bft", None, "bft"), ("lbe", 0.99, "lbe p=0.99"))
+            for w, i, r in _worlds(f"paper-{size}-1.2", k)]
+
+
+def table3(quick: bool) -> Grid:
+    k = 5 if quick else 100
+    s = "paper-10-1.6"
+    return [({"strategy": label}, _spec(w, trial_seed(3, s, i, r), strat, p, stop="steps:5000", manager="full",
+                                        manager_options={"cap": _WIDE_CAP}))
+            for strat, p, label in (("bft", None, "bft"), ("bfet", None, "bfet"), ("lbe", 0.95, "lbe p=0.95"),
+                                    ("lbe", 0.99, "lbe p=0.99"))
+            for w, i, r in _worlds(s, k)]
 
 
 def fig11(quick: bool) -> Grid:
@@ -137,25 +178,56 @@ def fig14(quick: bool) -> Grid:
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
     Experiment("fig8", "Fig. 8 — fraction solved vs edge/node ratio (N = 100, to edge coverage)",
                "10 nodes: every strategy > 97% at ratio 1.2 and > 92% at 1.4; LBE retained the truth in 478 of 500 "
-               "trials (476 ranked first); BFET not run at 30 nodes.", ("suite", "strategy"), fig8, "suite", "strategy"),
+               "trials (476 ranked first); BFET not run at 30 nodes.", ("suite", "strategy"), fig8, "suite", "strategy",
+               paper_values=tuple(((suite, strat), bound) for suite, bound in (("paper-10-1.2", "> 0.97"),
+                                                                                ("paper-10-1.4", "> 0.92"))
+                                  for strat in ("bft", "bfet", "lbe"))),
+    Experiment("table1", "Table I — DST(1.05, 2) against HMA with N = the memory DST used (BFT, 10 nodes)",
+               "Solved of 100 by DST / by HMA: 81 / 96 at ratio 1.2, 77 / 90 at 1.4, 82 / 87 at 1.6; DST's mean "
+               "memory (most models at any level) 30.4 / 157.9 / 1564.5.", ("suite",), table1,
+               kind="topobench.reproduce.kinds:table1", measures=("dst_memory", "dst_solved", "hma_solved"),
+               columns=("trials", "dst_memory", "dst_memory_median", "dst_memory_max", "dst_solved", "dst_solved_ci",
+                        "hma_solved", "hma_solved_ci", "wall_s"),
+               paper_values=((("paper-10-1.2",), "memory 30.4; solved 0.81 DST, 0.96 HMA"),
+                             (("paper-10-1.4",), "memory 157.9; solved 0.77 DST, 0.90 HMA"),
+                             (("paper-10-1.6",), "memory 1564.5; solved 0.82 DST, 0.87 HMA"))),
     Experiment("fig11", "Fig. 11 — LBE's p vs fraction solved and cover time (N = 10, 10 nodes)",
                "Higher p solves more graphs but covers more slowly and more variably; the problem gets harder and "
                "cover time grows with density.", ("suite", "p"), fig11, "p", "suite"),
     Experiment("fig12", "Fig. 12 — fraction solved vs N (LBE p = 0.99, paper-10-1.6)",
                "Too small an N discards the true map more often; solved fraction rises with N.", ("suite", "n"),
                fig12, "n", "suite"),
+    Experiment("fig13", "Fig. 13 — N needed and wall time vs graph size (ratio 1.2, N doubled from 1)",
+               "The N needed grows quickly with graph size; for BFT the time is roughly proportional to N, for LBE "
+               "it is not (its cover time is less predictable).", ("size", "strategy"), fig13, "size", "strategy",
+               y=("n_needed", "wall_total_s"), kind="topobench.reproduce.kinds:fig13",
+               measures=("n_needed", "wall_total_s"),
+               columns=("trials", "solved", "ci", "n_needed", "n_needed_ci", "n_needed_median", "n_needed_max",
+                        "wall_total_s", "wall_total_s_ci", "wall_total_s_max", "median_cover")),
     Experiment("table2", "Table II — rank of the true graph (LBE, N = 10, 10 nodes, ratio 1.6)",
-               "7027 of 10 000 trials solved, 99.5% of them with the true graph ranked first.", ("suite",), table2),
+               "7027 of 10 000 trials solved, 99.5% of them with the true graph ranked first.", ("suite",), table2,
+               paper_values=((("paper-10-1.6",), "0.70; rank 1 in 0.995"),)),
+    Experiment("table3", "Table III — the first 1000 hypotheses of the unpruned tree (10 nodes, ratio 1.6)",
+               "Mean node coverage and model size normalised by coverage: BFT 8.48 (1.11), 1.22 (0.19); BFET 6.86 "
+               "(1.78), 1.67 (0.30); LBE p = 0.95 5.57 (2.46), 2.15 (0.57); LBE p = 0.99 4.33 (1.86), 2.56 (0.79).",
+               ("strategy",), table3, kind="topobench.reproduce.kinds:table3",
+               measures=("coverage", "normalized_size"),
+               columns=("trials", "coverage", "coverage_sd", "coverage_ci", "normalized_size", "normalized_size_sd",
+                        "normalized_size_ci", "wall_s"),
+               paper_values=((("bft",), "coverage 8.48 (sd 1.11); size 1.22 (sd 0.19)"),
+                             (("bfet",), "coverage 6.86 (sd 1.78); size 1.67 (sd 0.30)"),
+                             (("lbe p=0.95",), "coverage 5.57 (sd 2.46); size 2.15 (sd 0.57)"),
+                             (("lbe p=0.99",), "coverage 4.33 (sd 1.86); size 2.56 (sd 0.79)"))),
     Experiment("fig16", "Fig. 16 — steps to edge coverage per strategy",
                "LBE's cover time rises steeply as p -> 1; BFET covers slowly.", ("suite", "strategy"), fig16,
-               "strategy", "suite", y="median_cover"),
+               "strategy", "suite", y=("median_cover",)),
     Experiment("fig17", "Fig. 17 — features: sigma and omega sweeps (10 nodes, ratio 1.6, LBE p = 0.9)",
                "(a) N = 8, omega = 2: low sigma performs badly, informative features help markedly; (b) N = 20, "
                "sigma = 8: omega must exceed 1; large omega costs more computation.", ("panel", "sigma", "omega"),
                fig17),
     Experiment("table4", "Table IV — 30-node graphs, ratio 1.6, with features (N = 100)",
                "Solved 0.2 / 0.5 / 1.0 of 10 at sigma 4 / 8 / 16; none without features; took 29 h.", ("sigma",),
-               table4, "sigma"),
+               table4, "sigma", paper_values=(((4.0,), "0.2"), ((8.0,), "0.5"), ((16.0,), "1.0"))),
     Experiment("fig14", "Fig. 14 — a 50-node graph (ratio 1.2, LBE p = 0.99)",
                "Solved with N = 1000, edge coverage at step 3918, in under an hour (MATLAB); with features "
                "(sigma = 4) N = 8 suffices.", ("run",), fig14),
@@ -167,5 +239,5 @@ def tasks_of(exp: Experiment, quick: bool) -> list[Task]:
     for labels, spec in exp.grid(quick):
         ident = {"experiment": exp.name, "quick": quick, "labels": labels, "spec": spec.model_dump(mode="json")}
         key = hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-        out.append(Task(key=key, ident=ident, spec=spec))
+        out.append(Task(key=key, ident=ident, spec=spec, kind=exp.kind))
     return out

@@ -12,7 +12,7 @@ from rich.console import Console
 from ..harness.compete import run_with_progress
 from ..harness.isolation import Limits
 from ..harness.store import ResultsStore
-from ..leaderboard import environment, solved_ci
+from ..leaderboard import environment, mean_ci
 from . import EXPERIMENTS, Experiment, tasks_of
 
 LIMITS = Limits(time_limit_s=900, memory_mb=3072)
@@ -30,6 +30,23 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     return [store.get(t.key) for t in tasks if store.get(t.key) is not None]  # type: ignore[misc]
 
 
+def _aggregate(name: str, results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Columns for one measure over a group: a boolean's fraction (``name``, with
+    ``name_ci``) over every trial that measured it; a number's mean (with
+    ``name_ci``), sd, median and max over the trials where it is not None (e.g.
+    N needed, when found)."""
+    values = [(r.get("measures") or {}).get(name) for r in results]
+    if any(isinstance(v, bool) for v in values):
+        flags = [bool(v) for v in values if v is not None]
+        lo, hi = mean_ci(flags)
+        return {name: sum(flags) / len(flags), f"{name}_ci": [lo, hi]} if flags else {}
+    nums = [float(v) for v in values if v is not None]
+    if not nums:
+        return {}
+    return {name: statistics.fmean(nums), f"{name}_ci": list(mean_ci(nums)), f"{name}_sd": statistics.stdev(nums) if len(nums) > 1 else 0.0,
+            f"{name}_median": statistics.median(nums), f"{name}_max": max(nums)}
+
+
 def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
     for rec in records:
@@ -39,7 +56,7 @@ def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, 
     for key, results in groups.items():
         solved = [bool(r["solved"]) for r in results]
         covers = [r["cover_step"] for r in results if r.get("cover_step") is not None]
-        lo, hi = solved_ci(solved)
+        lo, hi = mean_ci(solved)
         n_solved = sum(solved)
         rows.append({
             **dict(key), "trials": len(results), "solved": n_solved / len(results), "ci": [lo, hi],
@@ -50,25 +67,32 @@ def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, 
             "wall_s": statistics.mean(r.get("wall_s", 0.0) for r in results),
             "failures": {s: sum(r["status"] == s for r in results) for s in sorted({r["status"] for r in results})
                          if s != "ok"},
+            **{k: v for m in exp.measures for k, v in _aggregate(m, results).items()},
         })
     return rows
 
 
-_FORMATS = {"solved": ".2f", "rank1_of_solved": ".3f", "median_cover": ".0f", "mean_cover": ".0f", "wall_s": ".3f"}
+_FORMATS = {"solved": ".2f", "rank1_of_solved": ".3f", "median_cover": ".0f", "mean_cover": ".0f", "wall_s": ".3f",
+            "dst_solved": ".2f", "hma_solved": ".2f", "dst_memory": ".1f", "coverage": ".2f", "coverage_sd": ".2f",
+            "normalized_size": ".2f", "normalized_size_sd": ".2f", "n_needed": ".1f", "wall_total_s": ".2f",
+            "wall_total_s_max": ".2f"}
 
 
 def _cell(v: Any, col: str = "") -> str:
     if v is None:
         return "-"
+    if col.endswith("ci") and isinstance(v, list):
+        return f"[{v[0]:.2f}, {v[1]:.2f}]"
     if isinstance(v, float):
-        return format(v, _FORMATS.get(col, ".3g"))
+        return format(v, _FORMATS.get(col, ".0f" if v.is_integer() else ".3g"))
     if isinstance(v, dict):
         return ", ".join(f"{k} {c}" for k, c in v.items()) or "-"
     return str(v)
 
 
 def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
-    """solved fraction (with CI bars) vs ``exp.x``, one line per ``exp.series``; None without matplotlib."""
+    """A panel per ``exp.y`` against ``exp.x``, one line per ``exp.series``: the solved
+    fraction with its CI bars, or a number on a log scale; None without matplotlib."""
     if exp.x is None:
         return None
     try:
@@ -78,30 +102,31 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    fig, axes = plt.subplots(1, len(exp.y), figsize=(6 * len(exp.y), 3.6), squeeze=False)
     lines: dict[Any, list[dict[str, Any]]] = defaultdict(list)
     for r in rows:
         lines[r.get(exp.series) if exp.series else ""].append(r)
     xs_all = sorted({r[exp.x] for r in rows}, key=lambda v: (isinstance(v, str), v))
-    for name, rs in sorted(lines.items(), key=lambda kv: str(kv[0])):
-        rs = sorted(rs, key=lambda r: xs_all.index(r[exp.x]))
-        xs = [xs_all.index(r[exp.x]) for r in rs]
-        if exp.y == "solved":
-            err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
-            ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
+    for ax, y in zip(axes[0], exp.y):
+        for name, rs in sorted(lines.items(), key=lambda kv: str(kv[0])):
+            rs = sorted(rs, key=lambda r: xs_all.index(r[exp.x]))
+            xs = [xs_all.index(r[exp.x]) for r in rs]
+            if y == "solved":
+                err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
+                ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
+            else:
+                ax.plot(xs, [r[y] if r.get(y) is not None else float("nan") for r in rs], marker="o",
+                        label=str(name))
+        ax.set_xticks(range(len(xs_all)), [str(x) for x in xs_all], rotation=30)
+        ax.set_xlabel(exp.x)
+        if y == "solved":
+            ax.set_ylabel("fraction solved")
+            ax.set_ylim(-0.02, 1.02)
         else:
-            ax.plot(xs, [r[exp.y] if r[exp.y] is not None else float("nan") for r in rs], marker="o",
-                    label=str(name))
-    ax.set_xticks(range(len(xs_all)), [str(x) for x in xs_all], rotation=30)
-    ax.set_xlabel(exp.x)
-    if exp.y == "solved":
-        ax.set_ylabel("fraction solved")
-        ax.set_ylim(-0.02, 1.02)
-    else:
-        ax.set_ylabel(exp.y.replace("_", " "))
-        ax.set_yscale("log")
-    ax.legend(fontsize=7)
-    ax.set_title(exp.name)
+            ax.set_ylabel(f"mean {y.replace('_', ' ')}" if y in exp.measures else y.replace("_", " "))
+            ax.set_yscale("log")
+        ax.legend(fontsize=7)
+        ax.set_title(exp.name)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -117,6 +142,14 @@ DIFFERENCES: dict[str, str] = {
             "enumerates non-backtracking traces (the paper does not say which); Table I's HMA column (N = DST's "
             "memory: 30 / 158 / 1565 at ratios 1.2 / 1.4 / 1.6, solving 96 / 90 / 87) is consistent with ours at "
             "N = 100 at 1.2 and 1.4.",
+    "table1": "HMA at DST's memory solves as in the paper (within the CI at ratios 1.2 and 1.6, a little above at "
+              "1.4), but our DST keeps the truth far more often (0.93-0.95 against 0.77-0.82) and its mean memory is "
+              "larger (a heavy tail: the medians, 26 / 155 / 865, are near the paper's means).  Checked: DST's "
+              "outcome hinges on one vertex of slack in the threshold gamma*s + C.  On the same 100 walks at ratio "
+              "1.4, C = 2 solves 0.95 with mean memory 288, C = 1 solves 0.67 with 75; the paper's 0.77 and 158 lie "
+              "between, so its rule was effectively a little tighter than ours (e.g. s taken from the previous "
+              "level, or a strict comparison), which the paper does not spell out.  We keep DESIGN.md's rule: "
+              "prune models with more than gamma*s + C vertices, s the smallest candidate of the level.",
     "fig17": "The solved fraction rises with sigma as in the paper, but at about the square of the paper's sigma.  "
              "Checked: theta of the true assignment recomputed by hand from the raw observations (numpy cov, "
              "2-norm) equals the engine's; with sigma as a variance (DESIGN.md, and the paper's text: 'each "
@@ -136,9 +169,10 @@ DIFFERENCES: dict[str, str] = {
 
 
 def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Path | None, report_dir: Path) -> str:
-    cols = [*exp.group_by, "trials", "solved", "ci", "rank1_of_solved", "median_cover", "mean_cover", "wall_s",
-            "failures"]
-    cols = [c for c in cols if any(c in r for r in rows)]
+    shown = exp.columns or ("trials", "solved", "ci", "rank1_of_solved", "median_cover", "mean_cover", "wall_s")
+    cols = [*exp.group_by, *(("paper",) if exp.paper_values else ()), *shown, "failures"]
+    rows = [{**r, "paper": exp.paper_value(r)} for r in rows]
+    cols = [c for c in cols if any(r.get(c) is not None for r in rows)]
     lines = [f"## {exp.title}", "", f"*Run:* {'quick (reduced trial counts)' if quick else 'full (the paper’s counts)'}, "
              f"{sum(r['trials'] for r in rows)} trials.", "", f"*Paper:* {exp.paper}", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -147,11 +181,7 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
                      (r.get(k) for k in exp.group_by))
 
     for r in sorted(rows, key=order):
-        cells = []
-        for c in cols:
-            v = r.get(c)
-            cells.append(f"[{v[0]:.2f}, {v[1]:.2f}]" if c == "ci" else _cell(v, c))
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(_cell(r.get(c), c) for c in cols) + " |")
     if image is not None:
         lines += ["", f"![{exp.name}]({image.relative_to(report_dir).as_posix()})"]
     if exp.name in DIFFERENCES:

@@ -61,6 +61,9 @@ def _builtin_recipes() -> dict[str, Recipe]:
         r[f"paper-10-{ratio}"] = Recipe("delaunay", 1000 + k, _same(100, n=10, ratio=ratio))
     for k, ratio in enumerate((1.2, 1.4, 1.6)):
         r[f"paper-30-{ratio}"] = Recipe("delaunay", 3000 + k, _same(100, n=30, ratio=ratio))
+    # Fig. 13's graph sizes between the paper's 10 and 30 nodes and beyond
+    r["paper-20-1.2"] = Recipe("delaunay", 2000, _same(100, n=20, ratio=1.2))
+    r["paper-40-1.2"] = Recipe("delaunay", 4000, _same(100, n=40, ratio=1.2))
     r["paper-50-1.2"] = Recipe("delaunay", 5000, _same(10, n=50, ratio=1.2))
     r["hard-cycle"] = Recipe("cycle", 7001, _each([{"n": 6 + i} for i in range(10)]))
     r["hard-prism"] = Recipe("prism", 7002, _each([{"k": 3 + i} for i in range(10)]))
