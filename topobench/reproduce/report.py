@@ -125,7 +125,8 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
         else:
             ax.set_ylabel(f"mean {y.replace('_', ' ')}" if y in exp.measures else y.replace("_", " "))
             ax.set_yscale("log")
-        ax.legend(fontsize=7)
+        if exp.series:
+            ax.legend(fontsize=7)
         ax.set_title(exp.name)
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -150,6 +151,12 @@ DIFFERENCES: dict[str, str] = {
               "between, so its rule was effectively a little tighter than ours (e.g. s taken from the previous "
               "level, or a strict comparison), which the paper does not spell out.  We keep DESIGN.md's rule: "
               "prune models with more than gamma*s + C vertices, s the smallest candidate of the level.",
+    "table3": "Coverage agrees within the CIs except LBE p = 0.95 (5.13 against 5.57: 1.3 standard errors of the "
+              "two samples together, the paper's own s.e. being 2.46 / sqrt(100) = 0.25); the normalised sizes agree "
+              "for BFET and both LBEs, while BFT's is 0.07 lower.  Checked: the statistic depends on which of the "
+              "crossing level's models count.  Averaged over that whole level instead of its first 1000 generated, "
+              "20 trials give BFT 1.23 but BFET 1.79, LBE 0.95 2.24 and 0.99 2.59, so neither reading fits all four "
+              "rows; our BFT enumerates non-backtracking traces (see Fig. 8), which the paper does not specify.",
     "fig17": "The solved fraction rises with sigma as in the paper, but at about the square of the paper's sigma.  "
              "Checked: theta of the true assignment recomputed by hand from the raw observations (numpy cov, "
              "2-norm) equals the engine's; with sigma as a variance (DESIGN.md, and the paper's text: 'each "
@@ -160,11 +167,29 @@ DIFFERENCES: dict[str, str] = {
               "the first 12 solved trials with rank 2: in 9 the model ranked above it is another closed 10-vertex "
               "model, an exact tie in h_w that our tie rule (parent rank, then candidate order) puts first, and in "
               "3 a 9-vertex open model, which the heuristic prefers by design.  The paper does not say how it "
-              "breaks ties.  The solved fraction (0.74 against 0.70) is a little above the paper's; not explained.",
+              "breaks ties.  The solved fraction (0.74 against 0.70) is outside the per-trial CI but not "
+              "beyond what the world sample allows: our 10 000 trials are 100 worlds x 100 seeds, and per-world "
+              "solved fractions range from 0.32 (10th percentile) to 1.0 (90th), so a bootstrap over the 100 "
+              "worlds gives [0.68, 0.79], which holds the paper's 0.70.",
     "table4": "Fewer 30-node graphs solved than the paper at every sigma, for the reason given under Fig. 17 (the "
               "feature sets of 30 vertices contain close singleton pairs far more often at a variance of sigma "
               "than at a standard deviation of sigma); at sigma = 256 (standard deviation 16) 3 of 8 runs survive "
               "to coverage with the true map first.",
+}
+
+
+#: How an experiment's numbers were measured, where the table alone does not say.
+NOTES: dict[str, str] = {
+    "fig13": "N needed is the first power of two (from 1, doubling, up to 32 768) at which the true map is held "
+             "when the walk reaches edge coverage, on the same walk each time; wall time is that of all runs "
+             "together.  Means are over solved trials: a trial still unsolved at 32 768 counts as unsolved, so for "
+             "BFT at 30 and 40 nodes the mean N is a lower bound.  The paper gives this figure as a plot only.",
+    "table1": "Memory is the most hypotheses DST held at any level (the paper's definition); HMA then ran with N "
+              "equal to it on the same recorded walk.",
+    "table3": "The unpruned tree is followed until a level holds 1000 models (the paper's 'grew to 1000 models', "
+              "read in the sense of Table I's memory); the first 1000 generated on that level (parents in rank "
+              "order, each parent's children in candidate order) are averaged, sizes divided by the vertices the "
+              "robot had seen.  sd is across trials.",
 }
 
 
@@ -184,6 +209,8 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
         lines.append("| " + " | ".join(_cell(r.get(c), c) for c in cols) + " |")
     if image is not None:
         lines += ["", f"![{exp.name}]({image.relative_to(report_dir).as_posix()})"]
+    if exp.name in NOTES:
+        lines += ["", f"*How measured:* {NOTES[exp.name]}"]
     if exp.name in DIFFERENCES:
         lines += ["", f"*Where ours differs:* {DIFFERENCES[exp.name]}"]
     return "\n".join(lines) + "\n"
