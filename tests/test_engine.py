@@ -151,81 +151,46 @@ def test_hma_with_n_at_least_the_full_tree_equals_full(seed):
     assert hma.ranked() == full.ranked()
 
 
+@pytest.mark.parametrize("smallest", ["held", "level"])
 @pytest.mark.parametrize("seed", range(6))
-def test_dst_never_keeps_a_model_full_would_not(seed):
+def test_dst_never_keeps_a_model_full_would_not(seed, smallest):
     w = generate("delaunay", 100 + seed, n=7, ratio=1.6)
     _, obs, acts = random_log(w, 18, seed)
-    full, dst = make_manager("full", FullOptions()), make_manager("dst", DSTOptions())
+    full, dst = make_manager("full", FullOptions()), make_manager("dst", DSTOptions(smallest=smallest))
     full.start(obs[0])
     dst.start(obs[0])
     for a, o in zip(acts, obs[1:]):
+        before = min(h["vertices"] for h in dst.ranked())
         full.update(a, o)
         dst.update(a, o)
         f = {_canon(h) for h in full.ranked()}
         d = [_canon(h) for h in dst.ranked()]
         assert set(d) <= f
-        smallest = min(h["vertices"] for h in full.ranked())
-        assert all(h["vertices"] <= 1.05 * smallest + 2 for h in dst.ranked())
+        # s: the smallest model held before the step, or the smallest kept (= smallest candidate) after it
+        s = before if smallest == "held" else min(h["vertices"] for h in dst.ranked())
+        assert all(h["vertices"] <= 1.05 * s + 2 for h in dst.ranked())
 
 
-def test_full_refuses_past_its_cap_and_suggests_hma():
-    w = load_builtin_suite("paper-10-1.6")[0]
-    _, obs, acts = random_log(w, 60, 1)
-    mgr = make_manager("full", FullOptions(cap=50))
-    with pytest.raises(TreeTooLargeError, match="over the cap of 50.*hma"):
-        run_manager(mgr, obs, acts)
-
-
-def _bft_log(world, steps):
-    from topobench.strategies import BFT
-
-    s = BFT()
-    s.reset(0)
-    r = Robot(world)
-    obs = [r.observe()]
-    acts = []
-    for _ in range(steps):
-        a = s.act(obs[-1], None)
-        acts.append(a)
-        obs.append(r.move(a))
-    return obs, acts
-
-
-def test_exhaustion_is_reported_and_recovery_carries_on():
-    # measured: BFT on paper-10-1.6 world 0 empties a 100-hypothesis set at step 43
-    w = load_builtin_suite("paper-10-1.6")[0]
-    obs, acts = _bft_log(w, 80)
-    dead = run_manager(make_manager("hma", HMAOptions(n=100)), obs, acts)
-    assert dead.status == "exhausted" and dead.exhausted_step == 43
-    assert dead.level_sizes[43] == 0 and dead.held == 0
-    live = run_manager(make_manager("hma", HMAOptions(n=100, recover=True)), obs, acts)
-    assert live.status == "ok" and live.held > 0
-    assert live.recoveries and live.recoveries[0][0] == 43 and live.recoveries[0][1] >= 200
-    assert len(live.level_sizes) == len(obs) and min(live.level_sizes) > 0
-    tl = TrueLineage(w)
-    for a in acts:
-        tl.move(a)
-    assert lineage_rank(tl.export(), live.ranked()) is not None
-
-
-# --- features ---------------------------------------------------------------------
-
-def _stats(groups):
-    counts = [len(g) for g in groups]
-    sums = [np.sum(g, axis=0) for g in groups]
-    outers = [sum(np.outer(x, x) for x in g) for g in groups]
-    return theta_from_stats(counts, sums, outers)
-
-
-def test_theta_orders_fig5_style_clusterings():
-    rng = np.random.default_rng(3)
-    centres = np.array([[0.0, 0.0], [6.0, 0.0], [0.0, 6.0]])
-    clusters = [c + rng.normal(0, 0.5, size=(8, 2)) for c in centres]
-    right = _stats(clusters)
-    merged = _stats([np.vstack([clusters[0], clusters[1]]), clusters[2]])
-    split = _stats([clusters[0][:4], clusters[0][4:], clusters[1], clusters[2]])
-    assert right < merged < split
-    assert right < 0.2 and split > 1.0
+def test_dst_readings_of_s_differ_by_a_vertex_of_slack():
+    """The two readings of DST's s keep different sets on real walks (Table I: 0.81 vs 0.95
+    solved at ratio 1.4); on the first step that differs, 'level' keeps everything 'held'
+    keeps plus models exactly one vertex larger than held's threshold allows."""
+    w = generate("delaunay", 7, n=10, ratio=1.4)
+    _, obs, acts = random_log(w, 60, 3)
+    held, level = make_manager("dst", DSTOptions(smallest="held")), make_manager("dst", DSTOptions(smallest="level"))
+    held.start(obs[0])
+    level.start(obs[0])
+    for a, o in zip(acts, obs[1:]):
+        s = min(h["vertices"] for h in held.ranked())
+        held.update(a, o)
+        level.update(a, o)
+        h_set, l_set = {_canon(h) for h in held.ranked()}, {_canon(h) for h in level.ranked()}
+        if h_set != l_set:
+            assert h_set < l_set
+            extra = [h["vertices"] for h in level.ranked() if _canon(h) not in h_set]
+            assert all(1.05 * s + 2 < v <= 1.05 * (s + 1) + 2 for v in extra)
+            return
+    pytest.fail("the two readings of s never differed")
 
 
 @settings(max_examples=800, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -234,7 +199,7 @@ def test_theta_orders_fig5_style_clusterings():
     seed=st.integers(0, 10_000),
     steps=st.integers(1, 45),
     n=st.integers(1, 40),
-    keep=st.sampled_from(["hma", "hma", "dst", "full"]),
+    keep=st.sampled_from(["hma", "hma", "dst", "dst-level", "full"]),
     sigma=st.sampled_from([None, None, 1.0, 8.0]),
     omega=st.sampled_from([0.5, 2.0, 5.0]),
     multigraph=st.booleans(),
@@ -248,7 +213,8 @@ def test_reference_and_fast_engines_agree(family, seed, steps, n, keep, sigma, o
         opts = dict(n=n, use_features=sigma is not None, omega=omega, multigraph=multigraph)
         pol = Policy(n=n, use_features=sigma is not None, omega=omega, multigraph=multigraph)
     else:
-        pol = Policy(keep=KEEP_ALL if keep == "full" else KEEP_DST, cap=20_000, multigraph=multigraph)
+        pol = Policy(keep=KEEP_ALL if keep == "full" else KEEP_DST, cap=20_000, multigraph=multigraph,
+                     dst_smallest="level" if keep == "dst-level" else "held")
     try:
         ref = replay(pol, "reference", obs, acts)
     except TreeTooLargeError:

@@ -153,14 +153,14 @@ def test_measures_aggregate_booleans_as_fractions_and_numbers_over_known_values(
 
 def test_the_report_puts_the_papers_number_in_the_row_beside_ours():
     exp = EXPERIMENTS["table1"]
-    recs = [{"labels": {"suite": "paper-10-1.4"},
+    recs = [{"labels": {"suite": "paper-10-1.4", "dst_s": "held"},
              "result": {"status": "ok", "solved": h, "rank": 1 if h else None, "cover_step": 50, "wall_s": 0.1,
                         "measures": {"dst_memory": m, "dst_solved": d, "hma_solved": h}}}
             for m, d, h in [(100, True, True), (300, False, True)]]
     [row] = summarise(exp, recs)
     assert row["dst_memory"] == 200 and row["dst_solved"] == 0.5 and row["hma_solved"] == 1.0
     text = section(exp, False, [row], None, None)
-    assert "| paper-10-1.4 | memory 157.9; solved 0.77 DST, 0.90 HMA | 2 | 200.0 | 200 | 300 | 0.50 |" in text
+    assert "| paper-10-1.4 | held | memory 157.9; solved 0.77 DST, 0.90 HMA | 2 | 200.0 | 200 | 300 | 0.50 |" in text
 
 
 def test_executors_pass_a_tasks_kind_through_local_and_dask_entry_points():

@@ -207,16 +207,19 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
 
 
 @njit(cache=True)
-def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c):
-    """Pass 2: the block order and how many candidates to take from each."""
+def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest):
+    """Pass 2: the block order and how many candidates to take from each.
+    DST's s is ``held_smallest`` (the smallest model held before the step) when
+    it is >= 0, else the smallest surviving candidate."""
     order = np.argsort(-b_weight[:nb], kind="mergesort")
     take = np.zeros(nb, dtype=np.int64)
     limit_x = np.inf
-    if keep == 1:  # DST: smallest surviving candidate sets the threshold
-        smallest = np.inf
-        for b in range(nb):
-            if b_weight[b] > -np.inf and b_x[b] < smallest:
-                smallest = b_x[b]
+    if keep == 1:
+        smallest = np.inf if held_smallest < 0 else float(held_smallest)
+        if held_smallest < 0:
+            for b in range(nb):
+                if b_weight[b] > -np.inf and b_x[b] < smallest:
+                    smallest = b_x[b]
         limit_x = gamma * smallest + c
     total = 0
     for i in range(nb):
@@ -456,7 +459,8 @@ class FastEngine:
                            use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega,
                            b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
         n_cand = int(b_count[:nb].sum())
-        order, take, total = _select(nb, b_x, b_count, b_weight, pol.keep, pol.n, pol.gamma, pol.c)
+        held_smallest = int(st.nv[:H].min()) if pol.dst_smallest == "held" and H else -1
+        order, take, total = _select(nb, b_x, b_count, b_weight, pol.keep, pol.n, pol.gamma, pol.c, held_smallest)
         if pol.keep in (KEEP_ALL, KEEP_DST) and total > pol.cap:
             raise TreeTooLargeError(
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "

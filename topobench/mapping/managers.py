@@ -46,6 +46,9 @@ class FullOptions(_Common):
 class DSTOptions(_Common):
     gamma: float = Field(1.05, ge=1.0, description="threshold slope: prune models larger than gamma*s + c")
     c: float = Field(2.0, ge=0.0, description="threshold offset")
+    smallest: Literal["held", "level"] = Field(
+        "held", description="s is the smallest model held before the observation (held: reproduces the paper's "
+        "Table I) or the smallest candidate after it (level: keeps one more vertex of slack)")
     cap: int = Field(100_000, ge=1, description="most hypotheses a level may hold before the run stops with an error")
 
 
@@ -61,7 +64,8 @@ def policy_for(kind: str, opts: BaseModel) -> Policy:
     if kind == "full":
         return Policy(keep=KEEP_ALL, cap=opts.cap, **common)  # type: ignore[attr-defined]
     if kind == "dst":
-        return Policy(keep=KEEP_DST, gamma=opts.gamma, c=opts.c, cap=opts.cap, **common)  # type: ignore[attr-defined]
+        return Policy(keep=KEEP_DST, gamma=opts.gamma, c=opts.c, cap=opts.cap,  # type: ignore[attr-defined]
+                      dst_smallest=opts.smallest, **common)  # type: ignore[attr-defined]
     o: HMAOptions = opts  # type: ignore[assignment]
     return Policy(keep=KEEP_TOP_N, n=o.n, use_features=o.use_features, omega=o.omega, **common)
 

@@ -40,6 +40,9 @@ class Policy:
     use_features: bool = False
     omega: float = 2.0
     multigraph: bool = False
+    #: DST's s: the smallest model ``held`` before the observation, or the smallest
+    #: candidate of the new ``level`` (see ``DSTOptions.smallest``)
+    dst_smallest: Literal["held", "level"] = "held"
 
     @property
     def limit(self) -> int:

@@ -121,7 +121,8 @@ class ReferenceEngine:
         if pol.use_features:
             cands = [c for c in cands if c.theta is None or c.theta <= pol.omega]
         if pol.keep == KEEP_DST and cands:
-            smallest = min(len(c.degrees) for c in cands)
+            held = pol.dst_smallest == "held"
+            smallest = min(len(h.degrees) for h in (self.hyps if held else cands))
             cands = [c for c in cands if len(c.degrees) <= pol.gamma * smallest + pol.c]
         ranked = sorted(cands, key=lambda c: -weight(c, pol))  # stable: ties keep candidate order
         if pol.keep == KEEP_ALL or pol.keep == KEEP_DST:

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from .. import __version__
 from ..competitions import Task, trial_seed
 from ..protocols import TrialSpec
 
@@ -91,10 +92,14 @@ _WIDE_CAP = 500_000
 
 
 def table1(quick: bool) -> Grid:
+    """Both readings of DST's s (``DSTOptions.smallest``) on the same walks: the paper does not
+    say which it used, and one vertex of slack moves the solved fraction by ~0.15."""
     k = 10 if quick else 100
-    return [({"suite": s}, _spec(w, trial_seed(1, s, i, r), "bft", manager="dst",
-                                 manager_options={"gamma": 1.05, "c": 2.0, "cap": _WIDE_CAP}))
-            for s in ("paper-10-1.2", "paper-10-1.4", "paper-10-1.6") for w, i, r in _worlds(s, k)]
+    return [({"suite": s, "dst_s": rule}, _spec(w, trial_seed(1, s, i, r), "bft", manager="dst",
+                                                manager_options={"gamma": 1.05, "c": 2.0, "cap": _WIDE_CAP,
+                                                                 "smallest": rule}))
+            for s in ("paper-10-1.2", "paper-10-1.4", "paper-10-1.6") for rule in ("held", "level")
+            for w, i, r in _worlds(s, k)]
 
 
 def fig13(quick: bool) -> Grid:
@@ -184,13 +189,14 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
                                   for strat in ("bft", "bfet", "lbe"))),
     Experiment("table1", "Table I — DST(1.05, 2) against HMA with N = the memory DST used (BFT, 10 nodes)",
                "Solved of 100 by DST / by HMA: 81 / 96 at ratio 1.2, 77 / 90 at 1.4, 82 / 87 at 1.6; DST's mean "
-               "memory (most models at any level) 30.4 / 157.9 / 1564.5.", ("suite",), table1,
+               "memory (most models at any level) 30.4 / 157.9 / 1564.5.", ("suite", "dst_s"), table1,
                kind="topobench.reproduce.kinds:table1", measures=("dst_memory", "dst_solved", "hma_solved"),
                columns=("trials", "dst_memory", "dst_memory_median", "dst_memory_max", "dst_solved", "dst_solved_ci",
                         "hma_solved", "hma_solved_ci", "wall_s"),
-               paper_values=((("paper-10-1.2",), "memory 30.4; solved 0.81 DST, 0.96 HMA"),
-                             (("paper-10-1.4",), "memory 157.9; solved 0.77 DST, 0.90 HMA"),
-                             (("paper-10-1.6",), "memory 1564.5; solved 0.82 DST, 0.87 HMA"))),
+               paper_values=tuple(((suite, rule), text) for suite, text in (
+                   ("paper-10-1.2", "memory 30.4; solved 0.81 DST, 0.96 HMA"),
+                   ("paper-10-1.4", "memory 157.9; solved 0.77 DST, 0.90 HMA"),
+                   ("paper-10-1.6", "memory 1564.5; solved 0.82 DST, 0.87 HMA")) for rule in ("held", "level"))),
     Experiment("fig11", "Fig. 11 — LBE's p vs fraction solved and cover time (N = 10, 10 nodes)",
                "Higher p solves more graphs but covers more slowly and more variably; the problem gets harder and "
                "cover time grows with density.", ("suite", "p"), fig11, "p", "suite"),
@@ -235,9 +241,13 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
 
 
 def tasks_of(exp: Experiment, quick: bool) -> list[Task]:
+    """The experiment's tasks, keyed like a competition's: by experiment, labels, the
+    trial's every setting and topobench's version (a release that changes behaviour
+    reruns everything; a rerun of the same version resumes)."""
     out = []
     for labels, spec in exp.grid(quick):
-        ident = {"experiment": exp.name, "quick": quick, "labels": labels, "spec": spec.model_dump(mode="json")}
+        ident = {"experiment": exp.name, "quick": quick, "labels": labels, "spec": spec.model_dump(mode="json"),
+                 "topobench": __version__}
         key = hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
         out.append(Task(key=key, ident=ident, spec=spec, kind=exp.kind))
     return out
