@@ -143,14 +143,13 @@ DIFFERENCES: dict[str, str] = {
             "enumerates non-backtracking traces (the paper does not say which); Table I's HMA column (N = DST's "
             "memory: 30 / 158 / 1565 at ratios 1.2 / 1.4 / 1.6, solving 96 / 90 / 87) is consistent with ours at "
             "N = 100 at 1.2 and 1.4.",
-    "table1": "HMA at DST's memory solves as in the paper (within the CI at ratios 1.2 and 1.6, a little above at "
-              "1.4), but our DST keeps the truth far more often (0.93-0.95 against 0.77-0.82) and its mean memory is "
-              "larger (a heavy tail: the medians, 26 / 155 / 865, are near the paper's means).  Checked: DST's "
-              "outcome hinges on one vertex of slack in the threshold gamma*s + C.  On the same 100 walks at ratio "
-              "1.4, C = 2 solves 0.95 with mean memory 288, C = 1 solves 0.67 with 75; the paper's 0.77 and 158 lie "
-              "between, so its rule was effectively a little tighter than ours (e.g. s taken from the previous "
-              "level, or a strict comparison), which the paper does not spell out.  We keep DESIGN.md's rule: "
-              "prune models with more than gamma*s + C vertices, s the smallest candidate of the level.",
+    "table1": "The paper does not say which smallest model sets DST's threshold gamma*s + C, and one vertex of "
+              "slack matters: with s the smallest model held before the observation (held, our default) DST solves "
+              "0.84 / 0.81 / 0.79 with mean memory 27 / 206 / 1681, matching the paper's 0.81 / 0.77 / 0.82 and "
+              "30.4 / 157.9 / 1564.5; with s the smallest candidate after it (level) DST solves 0.93-0.95 with "
+              "memory 41 / 288 / 3502, beyond the paper's CIs.  HMA at DST's memory agrees at ratios 1.2 and 1.4 "
+              "but solves 0.77 against 0.87 at 1.6 (held): the shortfall of HMA on BFT's walks at density 1.6 that "
+              "Fig. 8 shows and explains (the truth stays in the full tree but is ranked beyond N by h_w).",
     "table3": "Coverage agrees within the CIs except LBE p = 0.95 (5.13 against 5.57: 1.3 standard errors of the "
               "two samples together, the paper's own s.e. being 2.46 / sqrt(100) = 0.25); the normalised sizes agree "
               "for BFET and both LBEs, while BFT's is 0.07 lower.  Checked: the statistic depends on which of the "
@@ -185,7 +184,9 @@ NOTES: dict[str, str] = {
              "together.  Means are over solved trials: a trial still unsolved at 32 768 counts as unsolved, so for "
              "BFT at 30 and 40 nodes the mean N is a lower bound.  The paper gives this figure as a plot only.",
     "table1": "Memory is the most hypotheses DST held at any level (the paper's definition); HMA then ran with N "
-              "equal to it on the same recorded walk.",
+              "equal to it on the same recorded walk.  dst_s is the reading of DST's s (DSTOptions.smallest): "
+              "held = the smallest model before the observation, level = the smallest candidate after it; both "
+              "run on the same 100 walks per ratio.",
     "table3": "The unpruned tree is followed until a level holds 1000 models (the paper's 'grew to 1000 models', "
               "read in the sense of Table I's memory); the first 1000 generated on that level (parents in rank "
               "order, each parent's children in candidate order) are averaged, sizes divided by the vertices the "
