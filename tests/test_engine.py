@@ -151,18 +151,25 @@ def test_hma_with_n_at_least_the_full_tree_equals_full(seed):
     assert hma.ranked() == full.ranked()
 
 
+def _lockstep(obs, acts, *managers):
+    """Start the managers on the log and step them together; yields, after each step,
+    the smallest model the last manager held before it."""
+    for m in managers:
+        m.start(obs[0])
+    for a, o in zip(acts, obs[1:]):
+        before = min(h["vertices"] for h in managers[-1].ranked())
+        for m in managers:
+            m.update(a, o)
+        yield before
+
+
 @pytest.mark.parametrize("smallest", ["held", "level"])
 @pytest.mark.parametrize("seed", range(6))
 def test_dst_never_keeps_a_model_full_would_not(seed, smallest):
     w = generate("delaunay", 100 + seed, n=7, ratio=1.6)
     _, obs, acts = random_log(w, 18, seed)
     full, dst = make_manager("full", FullOptions()), make_manager("dst", DSTOptions(smallest=smallest))
-    full.start(obs[0])
-    dst.start(obs[0])
-    for a, o in zip(acts, obs[1:]):
-        before = min(h["vertices"] for h in dst.ranked())
-        full.update(a, o)
-        dst.update(a, o)
+    for before in _lockstep(obs, acts, full, dst):
         f = {_canon(h) for h in full.ranked()}
         d = [_canon(h) for h in dst.ranked()]
         assert set(d) <= f
@@ -178,12 +185,7 @@ def test_dst_readings_of_s_differ_by_a_vertex_of_slack():
     w = generate("delaunay", 7, n=10, ratio=1.4)
     _, obs, acts = random_log(w, 60, 3)
     held, level = make_manager("dst", DSTOptions(smallest="held")), make_manager("dst", DSTOptions(smallest="level"))
-    held.start(obs[0])
-    level.start(obs[0])
-    for a, o in zip(acts, obs[1:]):
-        s = min(h["vertices"] for h in held.ranked())
-        held.update(a, o)
-        level.update(a, o)
+    for s in _lockstep(obs, acts, level, held):
         h_set, l_set = {_canon(h) for h in held.ranked()}, {_canon(h) for h in level.ranked()}
         if h_set != l_set:
             assert h_set < l_set
