@@ -166,10 +166,10 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
     return TrialOutcome(result, log, ranked, tb)
 
 
-def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
-    """The observation log of the trial's walk alone, with no manager running
-    (the strategy sees an empty belief).  Benchmarks and experiments use it to
-    replay one walk through several managers or engines."""
+def walk_alone(spec: TrialSpec, reg: Registry | None = None) -> tuple[ObservationLog, Robot]:
+    """The trial's walk with no manager running (the strategy sees an empty
+    belief): its observation log, and the robot at the end, whose coverage
+    (``edge_cover_step``, ``vertices_covered``) the harness may read."""
     reg = reg or registry()
     strategy = reg.get("strategy", spec.strategy).create(spec.strategy_options)
     stop = parse_stop(spec.stop)
@@ -185,4 +185,10 @@ def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
         obs = robot.move(a)
         actions.append(a)
         observations.append(obs)
-    return ObservationLog.model_construct(observations=observations, actions=actions)
+    return ObservationLog.model_construct(observations=observations, actions=actions), robot
+
+
+def record_walk(spec: TrialSpec, reg: Registry | None = None) -> ObservationLog:
+    """The observation log of :func:`walk_alone`.  Benchmarks and experiments use it
+    to replay one walk through several managers or engines."""
+    return walk_alone(spec, reg)[0]

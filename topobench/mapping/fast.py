@@ -215,8 +215,10 @@ def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest):
     take = np.zeros(nb, dtype=np.int64)
     limit_x = np.inf
     if keep == 1:
-        smallest = np.inf if held_smallest < 0 else float(held_smallest)
-        if held_smallest < 0:
+        if held_smallest >= 0:
+            smallest = float(held_smallest)
+        else:
+            smallest = np.inf
             for b in range(nb):
                 if b_weight[b] > -np.inf and b_x[b] < smallest:
                     smallest = b_x[b]

@@ -8,7 +8,7 @@ under the executor's limits, into the resumable store — because a task names
 them as its ``kind`` (``"topobench.reproduce.kinds:table1"``).
 
 Like the harness, these read the ground truth: the walk is recorded once with
-no manager (:func:`~topobench.harness.trial.record_walk`), the true map is
+no manager (:func:`~topobench.harness.trial.walk_alone`), the true map is
 followed along it (:class:`~topobench.harness.lineage.TrueLineage`), and the
 managers replay the same log, so every manager or N compared within one trial
 saw exactly the same observations.
@@ -36,8 +36,7 @@ import time
 from dataclasses import dataclass
 
 from ..harness.lineage import TrueLineage
-from ..harness.trial import record_walk
-from ..harness.worlds import resolve_world
+from ..harness.trial import walk_alone
 from ..mapping.managers import ENGINES, DSTOptions, FullOptions, HMAOptions, policy_for, replay
 from ..protocols import ObservationLog, TrialResult, TrialSpec
 
@@ -49,11 +48,13 @@ FIRST = 1000
 
 @dataclass
 class TruthWalk:
-    """A recorded walk with the true map at its end and its edge-cover step."""
+    """A recorded walk, the true map at its end, its edge-cover step and the
+    vertices seen after each step (``coverage[0] = 1``, the start)."""
 
     log: ObservationLog
     truth: dict
     cover_step: int | None
+    coverage: list[int]
 
     @property
     def steps(self) -> int:
@@ -61,15 +62,13 @@ class TruthWalk:
 
 
 def truth_walk(spec: TrialSpec) -> TruthWalk:
-    world = resolve_world(spec.world)
-    log = record_walk(spec)
-    lineage = TrueLineage(world)
-    cover = None
-    for step, a in enumerate(log.actions, 1):
+    log, robot = walk_alone(spec)
+    lineage = TrueLineage(robot.world)
+    coverage = [1]
+    for a in log.actions:
         lineage.move(a)
-        if cover is None and len(lineage.edges) == world.n_edges:
-            cover = step
-    return TruthWalk(log, lineage.export(), cover)
+        coverage.append(len(lineage.ids))
+    return TruthWalk(log, lineage.export(), robot.edge_cover_step, coverage)
 
 
 def _held(policy_kind: str, options: object, walk: TruthWalk) -> tuple[int | None, int]:
@@ -112,22 +111,20 @@ def fig13(spec: TrialSpec) -> TrialResult:
 
 def table3(spec: TrialSpec) -> TrialResult:
     t0 = time.perf_counter()
-    world = resolve_world(spec.world)
-    log = record_walk(spec)
-    lineage = TrueLineage(world)
+    walk = truth_walk(spec)
+    log = walk.log
     opts = FullOptions.model_validate(spec.manager_options)
     eng = ENGINES["reference"](policy_for("full", opts), log.observations[0].degree, None)
     for step, (a, obs) in enumerate(zip(log.actions, log.observations[1:]), 1):
-        lineage.move(a)
         parents = eng.hyps
         eng.step(a, obs.degree, None)
         if len(eng) >= FIRST:
-            coverage = len(lineage.ids)
+            coverage = walk.coverage[step]
             first = eng.candidates(parents, a, obs.degree, None)[:FIRST]
             size = statistics.fmean(len(h.degrees) for h in first)
             return TrialResult(
                 status="ok", steps=step, max_hypotheses=len(eng), wall_s=time.perf_counter() - t0,
                 measures={"coverage": coverage, "normalized_size": size / coverage, "mean_size": size,
                           "level": step})
-    return TrialResult(status="ok", capped=True, steps=len(log.actions), wall_s=time.perf_counter() - t0,
-                       reason=f"the unpruned tree never held {FIRST} hypotheses in {len(log.actions)} steps")
+    return TrialResult(status="ok", capped=True, steps=walk.steps, wall_s=time.perf_counter() - t0,
+                       reason=f"the unpruned tree never held {FIRST} hypotheses in {walk.steps} steps")

@@ -43,7 +43,8 @@ def _aggregate(name: str, results: list[dict[str, Any]]) -> dict[str, Any]:
     nums = [float(v) for v in values if v is not None]
     if not nums:
         return {}
-    return {name: statistics.fmean(nums), f"{name}_ci": list(mean_ci(nums)), f"{name}_sd": statistics.stdev(nums) if len(nums) > 1 else 0.0,
+    return {name: statistics.fmean(nums), f"{name}_ci": list(mean_ci(nums)),
+            f"{name}_sd": statistics.stdev(nums) if len(nums) > 1 else 0.0,
             f"{name}_median": statistics.median(nums), f"{name}_max": max(nums)}
 
 
