@@ -27,7 +27,7 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
     if todo:
         run_with_progress(todo, store, LIMITS, console, executor, workers, scheduler, {})
-    return [store.get(t.key) for t in tasks if store.get(t.key) is not None]  # type: ignore[misc]
+    return [rec for t in tasks if (rec := store.get(t.key)) is not None]
 
 
 def _aggregate(name: str, results: list[dict[str, Any]]) -> dict[str, Any]:
