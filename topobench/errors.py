@@ -37,3 +37,22 @@ class OptionError(TopobenchError):
 
 class TreeTooLargeError(TopobenchError):
     """An unpruned manager would hold more hypotheses than its cap allows."""
+
+
+class InfrastructureError(TopobenchError):
+    """A failure of the machinery around a trial, not of the entry it runs: a
+    preload or sandbox that cannot start, a worker lost, a plugin missing or
+    different on a worker, the scheduler gone, a full disk.
+
+    Never stored as a trial's result.  ``kind`` names the failure class (one of
+    :data:`INFRASTRUCTURE_KINDS`), so ``compete`` can retry a bounded number of
+    times and then report one line per kind with a non-zero exit status.
+    """
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+#: the failure classes an :class:`InfrastructureError` may carry
+INFRASTRUCTURE_KINDS = ("preload", "sandbox", "worker-lost", "plugin-mismatch", "scheduler-lost", "disk-full")
