@@ -53,6 +53,10 @@ class InfrastructureError(TopobenchError):
         super().__init__(message)
         self.kind = kind
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        # raised on a Dask worker and pickled back to the client: keep both arguments
+        return (type(self), (self.kind, str(self)))
+
 
 #: the failure classes an :class:`InfrastructureError` may carry
 INFRASTRUCTURE_KINDS = ("preload", "sandbox", "worker-lost", "plugin-mismatch", "scheduler-lost", "disk-full")

@@ -18,6 +18,15 @@ Inside the trial process:
 The parent waits at most ``time_limit_s`` for the result, then kills the
 process: status ``timeout``.  Nothing a plugin does in the trial process can
 take the caller down.
+
+The working folder is never on a trial's import path: a folder holding a clone
+named ``topobench/`` would otherwise shadow the installed package (``python
+-c``, which starts the forkserver, puts the working folder first).  The
+forkserver starts with ``PYTHONSAFEPATH=1``, so it, the trials forked from it
+and any Python a trial starts import only what is installed.  A preload that
+fails is not a trial's failure: the trial process reports it and the caller
+raises :class:`~topobench.errors.InfrastructureError` (kind ``preload``), which
+no results file stores.
 """
 
 from __future__ import annotations
@@ -29,16 +38,19 @@ import resource
 import signal
 import sys
 import tempfile
+import threading
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from ..errors import one_line
+from ..errors import InfrastructureError, one_line
 from ..protocols import TrialResult, TrialSpec
 
 STDERR_TAIL = 2000
+PRELOAD = "topobench.harness.warm"
 _CTX: Any = None
+_CTX_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -49,10 +61,45 @@ class Limits:
 
 def _context() -> Any:
     global _CTX
-    if _CTX is None:
-        _CTX = mp.get_context("forkserver")
-        _CTX.set_forkserver_preload(["topobench.harness.warm"])
+    with _CTX_LOCK:
+        if _CTX is None:
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload([PRELOAD])
+            _start_forkserver()
+            _CTX = ctx
     return _CTX
+
+
+def _start_forkserver() -> None:
+    """Start the forkserver with ``PYTHONSAFEPATH=1`` in its environment (only
+    there: this process's environment is restored at once)."""
+    from multiprocessing import forkserver
+
+    saved = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        forkserver.ensure_running()
+    finally:
+        if saved is None:
+            del os.environ["PYTHONSAFEPATH"]
+        else:
+            os.environ["PYTHONSAFEPATH"] = saved
+
+
+def preload_failure() -> str | None:
+    """Why this trial process did not inherit a working preload, or None.
+
+    multiprocessing's forkserver ignores an ImportError of its preload module,
+    and :mod:`.warm` keeps any other failure in ``warm.FAILURE``: both are
+    found here, before the trial runs."""
+    warm = sys.modules.get(PRELOAD)
+    if warm is not None:
+        return getattr(warm, "FAILURE", None)
+    try:
+        importlib.import_module(PRELOAD)
+    except BaseException as exc:  # noqa: BLE001 - whatever stopped the preload is the reason
+        return f"cannot import {PRELOAD}: {one_line(exc)}"
+    return f"{PRELOAD} was not preloaded"
 
 
 def _vm_size() -> int:
@@ -83,6 +130,11 @@ def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tup
     sys.stdout = os.fdopen(1, "w", buffering=1)
     sys.stderr = os.fdopen(2, "w", buffering=1)
     payload: dict[str, Any]
+    failure = preload_failure()
+    if failure is not None:
+        conn.send({"infrastructure": "preload", "reason": failure})
+        conn.close()
+        return
     try:
         limit = _vm_size() + memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -135,7 +187,10 @@ def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, 
     os.close(fd)
     proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path, record, kind), daemon=True)
     try:
-        proc.start()
+        try:
+            proc.start()
+        except (OSError, EOFError) as exc:  # the forkserver died while preloading
+            raise InfrastructureError("preload", f"the trial server did not start: {one_line(exc)}") from None
         send.close()
         payload: dict[str, Any] | None = None
         if recv.poll(limits.time_limit_s):
@@ -158,6 +213,9 @@ def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, 
             else:
                 payload = TrialResult(status="error", reason=f"the trial process died (exit code {code}) "
                                       "before reporting").model_dump()
+        if "infrastructure" in payload:
+            raise InfrastructureError(payload["infrastructure"],
+                                      f"the trial server could not preload topobench: {payload['reason']}")
         if payload["status"] not in ("ok", "exhausted"):
             payload["stderr_tail"] = _tail(err_path)
         payload.setdefault("peak_rss", None)
