@@ -536,3 +536,22 @@ def export_row(st: Store, h: int) -> dict:
 
 
 __all__ = ["FastEngine", "KEEP_TOP_N", "Store", "export_row"]
+
+
+def _exercise_kernels() -> None:
+    """Call the kernels with every argument type a trial passes them (features
+    off and on; the policies differ only in values), so all are compiled before
+    anything is timed — a test checks that trials add no new signature."""
+    noisy = np.random.default_rng(0).normal(size=(5, 2))  # feature vectors as a trial observes them
+    for use_features in (False, True):
+        engine = FastEngine(Policy(keep=KEEP_TOP_N, n=4, use_features=use_features), 2, noisy[0])
+        for f in noisy[1:]:  # around a cycle: follow, join and new-vertex candidates
+            engine.step(0, 2, f)
+
+
+#: the kernels called from Python; the others are compiled as part of them
+ENTRY_KERNELS = (_count_blocks, _select, _materialise)
+
+from .jit import ensure_compiled  # noqa: E402 - needs the kernels above
+
+ensure_compiled(ENTRY_KERNELS, _exercise_kernels)
