@@ -210,7 +210,7 @@ def compete(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Dask scheduler address (default: a LocalCluster)"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials (default: one per core)"),
     results: Optional[Path] = typer.Option(None, "--results", help="results file (default results/<name>.jsonl)"),
-    out_dir: Path = typer.Option(Path("leaderboards"), "--out", help="where the leaderboard .json and .md go"),
+    out_dir: Path = typer.Option(Path("results"), "--out", help="where the leaderboard .json and .md go"),
     track: list[str] = typer.Option([], "--track", help="only these tracks (repeatable)"),
     entry: list[str] = typer.Option([], "--entry", help="only these entries (repeatable)"),
     force: bool = typer.Option(False, "--force", help="rerun trials already in the results file"),
@@ -240,15 +240,38 @@ def compete(
             out.print(t)
         if outcome.files:
             out.print(f"wrote {outcome.files[0]} and {outcome.files[1]}; results in {res_path}", markup=False)
+    if outcome.files:
+        from .harness.compete import remember_last
+
+        remember_last(outcome.files[0], res_path)
 
 
 @app.command("leaderboard")
 def leaderboard_cmd(
-    results: Path = typer.Argument(Path("leaderboards/standard.results.jsonl"), help="a results file"),
+    results: Optional[Path] = typer.Argument(None, help="a results file (default: the leaderboard the last "
+                                                         "`compete` in this folder wrote)"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="also rewrite the .json and .md here"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
     """Re-render a leaderboard from a results file without rerunning anything."""
+    from . import leaderboard as lb
+    from .harness.compete import last_board
+
+    if results is None:
+        doc = json.loads(last_board().read_text())
+    else:
+        doc = _board_of(results)
+    if out_dir is not None:
+        lb.write(doc, out_dir)
+    if as_json:
+        _emit_json(doc)
+    else:
+        for t in lb.rich_tables(doc):
+            out.print(t)
+
+
+def _board_of(results: Path) -> dict[str, Any]:
+    """The leaderboard built from a results file (and the environment noted beside it)."""
     from . import leaderboard as lb
     from .harness.compete import meta_path
     from .harness.store import ResultsStore
@@ -260,14 +283,7 @@ def leaderboard_cmd(
         raise OptionError(f"results file {results} holds no records")
     mp = meta_path(results)
     meta = json.loads(mp.read_text()) if mp.exists() else lb.environment()
-    doc = lb.build(store.values(), meta)
-    if out_dir is not None:
-        lb.write(doc, out_dir)
-    if as_json:
-        _emit_json(doc)
-    else:
-        for t in lb.rich_tables(doc):
-            out.print(t)
+    return lb.build(store.values(), meta)
 
 
 @app.command()
@@ -275,7 +291,8 @@ def reproduce(
     names: list[str] = typer.Argument(None, help="experiments (default: all implemented): fig8 fig11 fig12 table2 "
                                                  "fig16 fig17 table4 fig14"),
     quick: bool = typer.Option(False, "--quick", help="reduced trial counts: minutes instead of the paper's counts"),
-    report: Path = typer.Option(Path("leaderboards/paper-reproduction.md"), "--out", help="the report"),
+    report: Optional[Path] = typer.Option(None, "--out", help="the report (default results/paper-reproduction.md, "
+                                                             "results/paper-reproduction-quick.md with --quick)"),
     results: Path = typer.Option(Path("results/reproduce"), "--results", help="folder of resumable results"),
     executor: str = typer.Option("local", "--executor", help="local or dask"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials"),

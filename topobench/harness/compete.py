@@ -87,6 +87,30 @@ def meta_path(results: Path) -> Path:
     return results.with_name(results.name + ".meta.json")
 
 
+#: where ``compete`` notes, in the folder it runs in, which leaderboard it wrote last;
+#: ``topobench leaderboard`` with no argument renders that one
+LAST_COMPETE = Path("results") / "last-compete.json"
+
+
+def remember_last(board: Path, results: Path) -> None:
+    """Note ``board`` (absolute, so it is found whatever ``--out`` said) as the last leaderboard written here."""
+    LAST_COMPETE.parent.mkdir(parents=True, exist_ok=True)
+    LAST_COMPETE.write_text(json.dumps({"board": str(board.resolve()), "results": str(results.resolve())}) + "\n")
+
+
+def last_board() -> Path:
+    """The leaderboard file the last ``compete`` in this folder wrote."""
+    from ..errors import OptionError
+
+    if not LAST_COMPETE.is_file():
+        raise OptionError(f"no competition has run in this folder yet ({LAST_COMPETE} is missing); "
+                          "run `topobench compete` here, or name a results file")
+    board = Path(json.loads(LAST_COMPETE.read_text())["board"])
+    if not board.is_file():
+        raise OptionError(f"the last competition's leaderboard {board} is gone; name a results file")
+    return board
+
+
 def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
     return {"key": task.key, **task.ident, "result": result}
 

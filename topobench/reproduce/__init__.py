@@ -5,7 +5,7 @@ plus the labels it is grouped by) run through the competition machinery —
 the same isolated trial processes, executors and resumable results store
 (``results/reproduce/<name>.jsonl``) — and a summary: per group, the solved
 fraction with a 95% bootstrap CI and cover-time statistics, printed beside the
-paper's numbers in ``leaderboards/paper-reproduction.md`` (plots when the
+paper's numbers in ``results/paper-reproduction.md`` (plots when the
 ``report`` extra, matplotlib, is installed).
 
 ``quick=True`` shrinks every grid (fewer worlds and seeds) so each experiment

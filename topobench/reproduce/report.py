@@ -1,4 +1,4 @@
-"""Running reproduction experiments and writing ``leaderboards/paper-reproduction.md``."""
+"""Running reproduction experiments and writing their report (``results/paper-reproduction.md``)."""
 
 from __future__ import annotations
 
@@ -229,19 +229,34 @@ def write_report(sections: list[str], path: Path) -> Path:
     return path
 
 
-def reproduce(names: list[str], quick: bool, out: Path, results_dir: Path, console: Console,
+FULL_RUN = "*Run:* full"
+
+
+def default_report(quick: bool) -> Path:
+    """Where a report goes without ``--out``: under the git-ignored ``results/``, a quick
+    run beside (never over) a full one."""
+    return Path("results") / ("paper-reproduction-quick.md" if quick else "paper-reproduction.md")
+
+
+def reproduce(names: list[str], quick: bool, out: Path | None, results_dir: Path, console: Console,
               executor: str = "local", workers: int | None = None) -> Path:
+    """Run the experiments and write the report to ``out`` (default :func:`default_report`);
+    its plots go into the folder named after the report beside it.  A quick run
+    refuses to replace a report of a full one."""
     from ..errors import OptionError
 
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise OptionError(f"unknown experiment {unknown[0]!r}; known: {', '.join(EXPERIMENTS)}")
+    out = out or default_report(quick)
+    if quick and out.is_file() and FULL_RUN in out.read_text():
+        raise OptionError(f"--quick would replace {out}, the report of a full run; give --out another file")
     sections = []
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]
         records = run_experiment(exp, quick, results_dir, console, executor, workers)
         rows = summarise(exp, records)
-        image = plot(exp, rows, out.parent / "paper-reproduction" / f"{exp.name}.png")
+        image = plot(exp, rows, out.parent / out.stem / f"{exp.name}.png")
         sections.append(section(exp, quick, rows, image, out.parent))
     return write_report(sections, out)
 
