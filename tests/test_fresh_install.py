@@ -9,6 +9,7 @@ import os
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,16 @@ def test_ci_runs_the_readme_commands_and_installs_nothing_of_its_own():
     assert "readme_commands.py main" in ci and "readme_commands.py test" in ci
     assert not re.findall(r"\bpip\b(?! and setuptools)", ci)  # no pip step besides the README's
     assert 'if [ "$rc" -eq 5 ]' in ci
+
+
+def test_every_extra_a_message_names_exists():
+    """A message or document telling users to ``pip install 'topobench[X]'`` names a real extra."""
+    extras = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"])
+    assert "rerun" not in extras  # recording is a core feature: rerun-sdk is a dependency
+    files = [*ROOT.glob("topobench/**/*.py"), *ROOT.glob("topobench/**/*.tmpl"), *ROOT.glob("*.md"),
+             *ROOT.glob("plugins/*/README.md")]
+    named = {(f.name, m) for f in files for m in re.findall(r"topobench\[([a-z,]+)\]", f.read_text())}
+    assert named and all(set(m.split(",")) <= extras for _, m in named), named
 
 
 @pytest.mark.slow  # a new venv and every dependency installed into it (~1-2 min with a warm pip cache)

@@ -48,7 +48,8 @@ def _rr() -> Any:
     except ImportError:
         from .errors import OptionError
 
-        raise OptionError("recording needs the rerun extra: pip install 'topobench[rerun]'") from None
+        raise OptionError("recording needs rerun-sdk, a dependency of topobench missing from this environment: "
+                          "pip install rerun-sdk") from None
     return rr
 
 
