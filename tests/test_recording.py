@@ -9,8 +9,7 @@ from pathlib import Path
 
 import pytest
 
-rerun_chunk = pytest.importorskip("rerun.chunk")
-RrdReader = rerun_chunk.RrdReader
+from rerun.chunk import RrdReader  # rerun-sdk is a core dependency: never skip these
 
 from helpers import run_cli  # noqa: E402
 
@@ -64,6 +63,7 @@ def test_the_rank_series_shows_the_truth_dropping_out(tmp_path):
     assert rank[-1][1] == 0 and max(v for _, v in rank) >= 1
     events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
     assert any("dropped out" in e for e in events) and any("exhausted" in e for e in events)
+    assert events[-1] == "trial ended: exhausted, not solved, the true map not held"
 
 
 def test_two_processes_recording_at_once_give_two_complete_files(tmp_path):

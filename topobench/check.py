@@ -54,6 +54,7 @@ class Report:
     checks: list[Check] = field(default_factory=list)
     step_us_mean: float = 0.0
     step_us_max: float = 0.0
+    first_call_us: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -64,13 +65,20 @@ class Report:
         return ok
 
     def timing(self, seconds: list[float]) -> None:
+        """Per-step times in call order.  The very first call pays one-off costs
+        (imports, JIT compiles, caches) that say nothing about a step: it is
+        reported on its own and left out of the mean and the max."""
         if seconds:
-            self.step_us_mean = 1e6 * sum(seconds) / len(seconds)
-            self.step_us_max = 1e6 * max(seconds)
+            self.first_call_us = 1e6 * seconds[0]
+        rest = seconds[1:]
+        if rest:
+            self.step_us_mean = 1e6 * sum(rest) / len(rest)
+            self.step_us_max = 1e6 * max(rest)
 
     def to_json(self) -> dict[str, Any]:
         return {"entry": self.entry, "kind": self.kind, "plugin": self.plugin, "ok": self.ok,
                 "step_us_mean": self.step_us_mean, "step_us_max": self.step_us_max,
+                "first_call_us": self.first_call_us,
                 "checks": [c.__dict__ for c in self.checks]}
 
 

@@ -53,6 +53,13 @@ def _rr() -> Any:
     return rr
 
 
+def end_event(result: TrialResult) -> str:
+    """The last event of a recording: how the trial ended and where the true map stands."""
+    verdict = f"solved, the true map ranked {result.rank}" if result.rank is not None else \
+        "not solved, the true map not held"
+    return f"trial ended: {result.status}, {verdict}"
+
+
 def recording_id(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:32]
 
@@ -126,8 +133,7 @@ class TrialRecorder:
     def on_end(self, result: TrialResult, robot: Robot, manager: Any) -> None:
         rr, rec = self.rr, self.rec
         rec.set_time("step", sequence=robot.steps)
-        verdict = "solved" if result.solved else "not solved"
-        rec.log("/events", rr.TextLog(f"trial ended: {result.status}, {verdict}, rank {result.rank}", level="INFO"))
+        rec.log("/events", rr.TextLog(end_event(result), level="INFO"))
         steps = np.asarray(self.steps, dtype=np.int64)
         for name, values in self.series.items():
             arr = np.asarray(values, dtype=float)

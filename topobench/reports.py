@@ -21,14 +21,18 @@ def suites_table(rows: list[dict[str, Any]]) -> Table:
     return t
 
 
+def reached(what: str, step: int | None) -> str:
+    """``edge coverage at step 12`` or ``edge coverage not reached``."""
+    return f"{what} at step {step}" if step is not None else f"{what} not reached"
+
+
 def print_result(console: Console, spec: TrialSpec, r: TrialResult) -> None:
     console.print(f"[bold]{spec.strategy}[/] on {spec.world} with {spec.manager} (stop {spec.stop}, seed {spec.seed})")
     verdict = "[green]solved[/]" if r.solved else "[red]not solved[/]"
     console.print(f"  status {r.status}: {verdict}; true map rank {r.rank if r.rank else '-'}; "
                   f"isomorphic model held: {'yes' if r.isomorphic else 'no'}")
-    cov = r.cover_step if r.cover_step is not None else "not reached"
-    vcov = r.vertex_cover_step if r.vertex_cover_step is not None else "not reached"
-    console.print(f"  {r.steps} steps; edge coverage at {cov}; vertex coverage at {vcov}"
+    console.print(f"  {r.steps} steps; {reached('edge coverage', r.cover_step)}; "
+                  f"{reached('vertex coverage', r.vertex_cover_step)}"
                   + ("; stopped by the step cap" if r.capped else "") + ("; the strategy halted" if r.halted else ""))
     console.print(f"  most hypotheses held {r.max_hypotheses}; peak manager state {r.peak_bytes / 1024:.1f} KiB; "
                   f"inference {r.wall_s:.3f} s")
@@ -69,4 +73,5 @@ def print_check(console: Console, rep: Any) -> None:
         mark = "[green]ok[/]  " if c.ok else "[red]FAIL[/]"
         console.print(f"  {mark} {c.name}" + (f": {c.detail}" if c.detail else ""), highlight=False)
     if rep.step_us_mean:
-        console.print(f"  time per step: mean {rep.step_us_mean:.1f} us, max {rep.step_us_max:.1f} us")
+        console.print(f"  time per step: mean {rep.step_us_mean:.1f} us, max {rep.step_us_max:.1f} us "
+                      f"(the first call, {rep.first_call_us:.1f} us, is a warm-up and not counted)")
