@@ -91,7 +91,7 @@ def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> 
 
 @app.command()
 def run(
-    world: str = typer.Option(..., "--world", help="SUITE:INDEX or a world file (JSON, node-link JSON, GraphML)"),
+    world: str = typer.Option(..., "--world", help="SUITE:INDEX or a world file (JSON, node-link JSON, GraphML, edge list)"),
     strategy: str = typer.Option("lbe", "--strategy", help="strategy name (see `topobench list`)"),
     strategy_option: list[str] = typer.Option([], "--strategy-option", help="K=V, repeatable"),
     manager: str = typer.Option("hma", "--manager", help="manager name"),
@@ -135,7 +135,7 @@ def run(
 
 @app.command()
 def infer(
-    log: Path = typer.Argument(..., help="an observation log (JSON, DESIGN.md §3)"),
+    log: Path = typer.Argument(..., help="an observation log (JSON, see docs/formats.md)"),
     manager: str = typer.Option("hma", "--manager", help="manager name"),
     manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
     n: Optional[int] = typer.Option(None, "-n", min=1, help="hypotheses kept per level (top-N managers)"),
@@ -287,6 +287,46 @@ def reproduce(
     console = out
     path = run_reproduce(list(names or []), quick, report, results, console, executor, workers)
     console.print(f"wrote {path}", markup=False)
+
+
+@app.command("schema")
+def schema_cmd(
+    name: Optional[str] = typer.Argument(None, help="world, log, competition or result"),
+    write: Optional[Path] = typer.Option(None, "--write", help="write every schema into this folder as "
+                                         "NAME.schema.json (docs/schemas is the committed copy)"),
+) -> None:
+    """Print the JSON Schema of a file format (generated from the models that read it)."""
+    from .schemas import NAMES, schema_text, write_schemas
+
+    if write is not None:
+        for p in write_schemas(write):
+            out.print(f"wrote {p}", markup=False)
+    elif name is None:
+        raise OptionError(f"name a schema ({', '.join(NAMES)}) or give --write FOLDER")
+    else:
+        sys.stdout.write(schema_text(name))
+
+
+world_app = typer.Typer(no_args_is_help=True, help="World files: convert between formats.")
+app.add_typer(world_app, name="world")
+
+
+@world_app.command("convert")
+def world_convert(
+    source: str = typer.Argument(..., help="a world file (world JSON, node-link JSON, GraphML, edge list) or SUITE:INDEX"),
+    target: Path = typer.Argument(..., help="the file to write"),
+    fmt: Optional[str] = typer.Option(None, "--format", help="json, node-link or graphml (default: from the suffix "
+                                      "of TARGET: .json, .node-link.json, .graphml)"),
+) -> None:
+    """Convert a world to the world JSON, node-link JSON or GraphML (each loads back as the same world)."""
+    from .harness.worlds import resolve_world
+    from .worlds.interop import format_of
+    from .worlds.io import save_world
+
+    kind = format_of(target, fmt)  # a bad target fails before anything is read
+    world = resolve_world(source)  # the registry (plugins) is loaded only for SUITE:INDEX
+    save_world(world, target, kind)
+    out.print(f"wrote {target} ({kind}: {world.n} vertices, {world.n_edges} edges)", markup=False)
 
 
 def main() -> None:

@@ -123,16 +123,28 @@ class World:
         return out
 
     def to_networkx(self) -> nx.Graph | nx.MultiGraph:
-        """A plain networkx graph (MultiGraph for multigraph worlds) with ``x``/``y`` if known."""
-        g: nx.Graph | nx.MultiGraph = nx.MultiGraph() if self.multigraph else nx.Graph()
-        for v in range(self.n):
-            attrs: dict[str, Any] = {}
-            if self.positions is not None:
-                attrs = {"x": float(self.positions[v][0]), "y": float(self.positions[v][1])}
-            g.add_node(v, **attrs)
-        for v, _p, w, _q in self.edges():
-            g.add_edge(v, w)
-        return g
+        """A networkx graph holding the whole world: ``port_u``/``port_v`` on every
+        edge (the rotation system), ``x``/``y`` and ``feature_*`` when known; a
+        MultiGraph for multigraph worlds (see :mod:`topobench.worlds.interop`)."""
+        from .interop import to_networkx
+
+        return to_networkx(self)
+
+    def planar_embedding(self) -> nx.PlanarEmbedding | None:
+        """The rotation system as a :class:`networkx.PlanarEmbedding`, or None when
+        it is not planar (see :func:`topobench.worlds.interop.planar_embedding`)."""
+        from .interop import planar_embedding
+
+        return planar_embedding(self)
+
+    @classmethod
+    def from_networkx(cls, g: nx.Graph, name: str | None = None) -> "World":
+        """The world a networkx graph describes: its rotation from a planar
+        embedding, ``port_u``/``port_v`` edge attributes, ``x``/``y`` node positions
+        or planarity, in that order (see :mod:`topobench.worlds.interop`)."""
+        from .interop import from_networkx
+
+        return from_networkx(g, name)
 
     def sha256(self) -> str:
         return self.to_spec().sha256()
