@@ -63,7 +63,7 @@ def main() -> None:
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
     # Features, as trials run (LBE 0.99, HMA N = 100, omega = 2, 30-node worlds).  At
-    # sigma = 8 (a variance, as DESIGN.md fixes it) the set dies out within tens of
+    # sigma = 8 (a variance, as docs/conventions.md fixes it) the set dies out within tens of
     # steps on these worlds (see the closing note of issue 3), so its time says
     # little; at sigma = 256 (standard deviation 16) most runs reach edge coverage,
     # which is the cost the goal is about.

@@ -1,7 +1,7 @@
 """topobench: an exploration-strategy competition for pure topological mapping.
 
 The problem and its conventions follow Marinakis & Dudek, *Pure Topological
-Mapping in Mobile Robotics* (IEEE T-RO 2010); see DESIGN.md for the contracts.
+Mapping in Mobile Robotics* (IEEE T-RO 2010); see docs/ for the conventions and contracts.
 """
 
 from importlib.metadata import PackageNotFoundError, version

@@ -1,6 +1,6 @@
 """The data that crosses boundaries, and the interfaces plugins implement.
 
-Data flows one way (DESIGN.md §2): world -> :class:`Observation` -> strategy ->
+Data flows one way (docs/conventions.md): world -> :class:`Observation` -> strategy ->
 action -> world; observations and actions also go to the hypothesis manager;
 only the harness holds the world and scores the result.  Nothing reachable
 from a strategy's arguments leads back to the world.
@@ -62,7 +62,7 @@ class Strategy(Protocol):
 
 
 class ObservationLog(BaseModel):
-    """An observation log (DESIGN.md §3): one more observation than actions.
+    """An observation log (docs/formats.md, ``topobench schema log``): one more observation than actions.
 
     A robot that recorded its walk hands this to ``topobench infer``; ``run
     --save-log`` writes one.

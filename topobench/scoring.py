@@ -1,6 +1,6 @@
 """Scoring a trial against the ground truth (the harness's job alone).
 
-*solved* (DESIGN.md §1): some retained hypothesis is the true map — closed,
+*solved* (docs/conventions.md): some retained hypothesis is the true map — closed,
 and its ports map onto the world's by a rotation-preserving, vertex-injective
 map anchored at the robot's true position: the hypothesis's robot vertex goes
 to the robot's true vertex and its reference port to the port the robot truly

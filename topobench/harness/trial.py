@@ -1,6 +1,6 @@
 """One trial: a strategy walks a world, a manager infers the map, the harness scores.
 
-Data flows one way (DESIGN.md §2).  The harness alone holds the world and the
+Data flows one way (docs/conventions.md).  The harness alone holds the world and the
 :class:`~topobench.robot.Robot`; the strategy gets each
 :class:`~topobench.protocols.Observation` and a lazy
 :class:`~topobench.belief.Belief`; the manager gets observations and actions.

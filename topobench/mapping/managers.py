@@ -1,6 +1,6 @@
 """Hypothesis managers: ``full``, ``dst`` and ``hma`` over one shared expansion.
 
-A manager sees only observations and the robot's actions (DESIGN.md §2).  It
+A manager sees only observations and the robot's actions (docs/managers.md).  It
 holds the current level of the exploration tree in one of two engines —
 ``fast`` (default, :mod:`.fast`) or ``reference`` (:mod:`.reference`) — which
 return identical ranked sets.
@@ -121,7 +121,7 @@ class TreeManager:
         return 0 if self._engine is None else len(self._engine)
 
     def ranked(self, limit: int | None = None) -> list[dict[str, Any]]:
-        """The held hypotheses in rank order, in the export format of DESIGN.md (``infer --json``)."""
+        """The held hypotheses in rank order, in the export format of docs/managers.md (``infer --json``)."""
         if self._engine is None:
             return []
         return self._engine.export(limit)

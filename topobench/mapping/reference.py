@@ -2,7 +2,7 @@
 
 Short and obvious on purpose: it is the oracle the fast engine
 (:mod:`topobench.mapping.fast`) is tested against, candidate for candidate.
-The expansion is DESIGN.md §1 word for word.
+The expansion is docs/conventions.md's word for word.
 """
 
 from __future__ import annotations

@@ -159,7 +159,7 @@ DIFFERENCES: dict[str, str] = {
               "rows; our BFT enumerates non-backtracking traces (see Fig. 8), which the paper does not specify.",
     "fig17": "The solved fraction rises with sigma as in the paper, but at about the square of the paper's sigma.  "
              "Checked: theta of the true assignment recomputed by hand from the raw observations (numpy cov, "
-             "2-norm) equals the engine's; with sigma as a variance (DESIGN.md, and the paper's text: 'each "
+             "2-norm) equals the engine's; with sigma as a variance (docs/conventions.md, and the paper's text: 'each "
              "diagonal element of the covariance matrix ... is set to sigma') a pair of singleton vertices closer "
              "than 2 in feature space already gives theta > omega = 2.  The paper's curves fit sigma being a "
              "standard deviation.",

@@ -32,7 +32,7 @@ from ..errors import WorldError
 
 
 class WorldSpec(BaseModel):
-    """The world file of DESIGN.md §3 (JSON).
+    """The world file (JSON; docs/worlds.md, ``topobench schema world``).
 
     ``features`` holds per-vertex feature *means* (length M each) or null; the
     suites ship without them because feature means are drawn per trial from
