@@ -77,7 +77,7 @@ def test_node_link_and_graphml_import(tmp_path):
 
 
 @pytest.mark.parametrize("content, fault", [
-    ("{not json", "malformed JSON at line 1"),
+    ("{not json", "not valid JSON: Expecting property name enclosed in double quotes (line 1"),
     ('{"name": "x", "rotation": [[1], [0]], "colour": 3}', "colour"),
     ('{"name": "x", "rotation": "abc"}', "rotation"),
     ('{"name": "x", "rotation": [[1], [2], [1]]}', "vertex 0"),

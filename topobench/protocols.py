@@ -8,9 +8,24 @@ from a strategy's arguments leads back to the world.
 
 from __future__ import annotations
 
-from typing import Any, Final, Protocol, runtime_checkable
+from typing import Annotated, Any, Final, Protocol, runtime_checkable
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictInt
+
+#: longest feature vector (FeatureSettings ``m``, world files, logs)
+MAX_FEATURES = 64
+#: largest feature value accepted from a file: squares and outer products of
+#: values this size stay far from float overflow (1e300 made theta divide by zero)
+MAX_FEATURE_ABS = 1e6
+#: largest variance ``sigma`` of the feature means
+MAX_SIGMA = 1e6
+#: largest degree an observation (a log's) may report; worlds are bounded by ports
+MAX_OBSERVED_DEGREE = 1 << 20
+#: seeds are 64-bit
+MAX_SEED = 2**64 - 1
+
+#: a feature value: finite, bounded, a JSON number (not a string)
+FeatureValue = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_FEATURE_ABS, le=MAX_FEATURE_ABS)]
 
 
 class Observation(BaseModel):
@@ -19,8 +34,8 @@ class Observation(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    degree: int = Field(ge=1)
-    features: tuple[float, ...] | None = None
+    degree: StrictInt = Field(ge=1, le=MAX_OBSERVED_DEGREE)
+    features: tuple[FeatureValue, ...] | None = Field(None, min_length=1, max_length=MAX_FEATURES)
 
 
 class _Halt:
@@ -71,7 +86,7 @@ class ObservationLog(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     observations: list[Observation] = Field(min_length=1)
-    actions: list[int]
+    actions: list[StrictInt]  # strict: an action ``true`` is not 1
 
 
 class HypothesisView(BaseModel):
@@ -140,8 +155,8 @@ class FeatureSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    sigma: float = Field(ge=0)
-    m: int = Field(4, ge=1, le=64)
+    sigma: float = Field(ge=0, le=MAX_SIGMA, allow_inf_nan=False)
+    m: int = Field(4, ge=1, le=MAX_FEATURES)
 
 
 class TrialSpec(BaseModel):
@@ -162,7 +177,7 @@ class TrialSpec(BaseModel):
     manager_options: dict[str, Any] = Field(default_factory=dict)
     stop: str = "cover"
     features: FeatureSettings | None = None
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
 
 
 class TrialResult(BaseModel):

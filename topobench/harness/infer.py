@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,28 +14,21 @@ from typing import Any
 from pydantic import ValidationError
 
 from ..errors import LogError, OptionError
+from ..jsonio import first_error, parse_json, read_text
 from ..plugins import Registry, registry
 from ..protocols import ObservationLog
 
 DEFAULT_MAX_N = 1 << 16
 
 
-def _where(err: dict[str, Any]) -> str:
-    return ".".join(str(x) for x in err["loc"]) or "(top level)"
-
-
 def parse_log(text: str, source: str) -> ObservationLog:
     """Parse and check a log: JSON, schema, one more observation than actions,
     every action in range for the degree it was taken at."""
-    try:
-        raw = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise LogError(f"log {source}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    raw = parse_json(text, f"log {source}", LogError)
     try:
         log = ObservationLog.model_validate(raw)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise LogError(f"log {source}: {_where(err)}: {err['msg']}") from None
+        raise LogError(f"log {source}: {first_error(exc)}") from None
     n_obs, n_act = len(log.observations), len(log.actions)
     if n_obs != n_act + 1:
         raise LogError(f"log {source}: {n_obs} observations and {n_act} actions; a log has one more observation "
@@ -48,16 +40,16 @@ def parse_log(text: str, source: str) -> ObservationLog:
     m = {len(o.features) for o in log.observations if o.features is not None}
     if len(m) > 1:
         raise LogError(f"log {source}: feature vectors of different lengths {sorted(m)}")
+    bare = [t for t, o in enumerate(log.observations) if o.features is None]
+    if m and bare:
+        raise LogError(f"log {source}: observation {bare[0]} has no feature vector but others have; "
+                       "a log has features at every observation or at none")
     return log
 
 
 def read_log(path: str | Path) -> ObservationLog:
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise LogError(f"log {p}: cannot read: {exc.strerror}") from None
-    return parse_log(text, str(p))
+    return parse_log(read_text(p, LogError, "log"), str(p))
 
 
 def write_log(log: ObservationLog, path: str | Path) -> None:

@@ -20,6 +20,7 @@ from typing import Any
 import networkx as nx
 
 from ..errors import WorldError
+from ..jsonio import read_json
 from .world import World, WorldSpec, spec_from_json_obj, world_from_positions
 
 
@@ -69,12 +70,7 @@ def _load(p: Path) -> World:
         except Exception as exc:  # networkx raises several parser types
             raise WorldError(f"{p}: not valid GraphML ({exc})") from None
         return _from_networkx(g, name, str(p))
-    try:
-        obj: Any = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise WorldError(f"{p}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except UnicodeDecodeError:
-        raise WorldError(f"{p}: not a text file") from None
+    obj: Any = read_json(p, WorldError)
     if isinstance(obj, dict) and "nodes" in obj and ("links" in obj or "edges" in obj):
         try:
             g = nx.node_link_graph(obj, edges="links" if "links" in obj else "edges")

@@ -26,9 +26,16 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr, ValidationError
 
 from ..errors import WorldError
+from ..jsonio import FiniteFloat, first_error
+from ..protocols import MAX_FEATURE_ABS, MAX_FEATURES, FeatureValue
+
+#: most vertices a world may have (the loader's checks are linear; this bounds memory)
+MAX_VERTICES = 1_000_000
+#: most ports (sum of degrees, twice the edges) a world may have
+MAX_PORTS = 4_000_000
 
 
 class WorldSpec(BaseModel):
@@ -41,11 +48,12 @@ class WorldSpec(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    name: str
-    positions: list[tuple[float, float]] | None = None
-    rotation: list[list[int]]
-    features: list[list[float]] | None = None
-    multigraph: bool = False
+    # Strict scalars: a world file's "false" is not a boolean, 1.0 is not a neighbour.
+    name: StrictStr
+    positions: list[tuple[FiniteFloat, FiniteFloat]] | None = None
+    rotation: list[list[StrictInt]] = Field(max_length=MAX_VERTICES)
+    features: list[list[FeatureValue]] | None = None
+    multigraph: StrictBool = False
 
     def canonical_json(self) -> str:
         """A byte-stable serialisation, used for content hashes."""
@@ -160,30 +168,31 @@ def build_world(
     n = len(rotation)
     if n == 0:
         raise _fail(name, "has no vertices")
+    if n > MAX_VERTICES:
+        raise _fail(name, f"has {n} vertices, over the limit of {MAX_VERTICES} (MAX_VERTICES)")
+    ports = sum(len(r) for r in rotation)
+    if ports > MAX_PORTS:
+        raise _fail(name, f"has {ports} ports (sum of degrees), over the limit of {MAX_PORTS} (MAX_PORTS)")
     rot = tuple(tuple(int(w) for w in r) for r in rotation)
+    # One count of every (v, w) listing, so the checks below are linear in the
+    # ports (recounting rotation[w] per neighbour was quadratic in the degree).
+    listed = Counter((v, w) for v, r in enumerate(rot) for w in r)
     for v, r in enumerate(rot):
         if len(r) == 0:
             raise _fail(name, f"vertex {v} has no edges")
-        for w in r:
-            if not 0 <= w < n:
-                raise _fail(name, f"vertex {v} lists neighbour {w}, but vertices are 0..{n - 1}")
-        counts = Counter(r)
-        if not multigraph:
-            if v in counts:
+    for (v, w), c in listed.items():
+        if not 0 <= w < n:
+            raise _fail(name, f"vertex {v} lists neighbour {w}, but vertices are 0..{n - 1}")
+        if v == w:
+            if not multigraph:
                 raise _fail(name, f"self-loop at vertex {v} (set multigraph=true to allow it)")
-            dup = [w for w, c in counts.items() if c > 1]
-            if dup:
-                raise _fail(name, f"parallel edges between {v} and {dup[0]} (set multigraph=true to allow them)")
-        elif counts.get(v, 0) % 2:
-            raise _fail(name, f"vertex {v} lists itself an odd number of times (a self-loop takes two ports)")
-    for v, r in enumerate(rot):
-        for w, c in Counter(r).items():
-            if w != v and Counter(rot[w])[v] != c:
-                raise _fail(
-                    name,
-                    f"edge {v}-{w} is listed {c} time(s) at vertex {v} but "
-                    f"{Counter(rot[w])[v]} time(s) at vertex {w}",
-                )
+            if c % 2:
+                raise _fail(name, f"vertex {v} lists itself an odd number of times (a self-loop takes two ports)")
+        elif c > 1 and not multigraph:
+            raise _fail(name, f"parallel edges between {v} and {w} (set multigraph=true to allow them)")
+        elif listed[(w, v)] != c:
+            raise _fail(name, f"edge {v}-{w} is listed {c} time(s) at vertex {v} but {listed[(w, v)]} time(s) "
+                              f"at vertex {w}")
     # Pair ports by occurrence.
     target: list[list[tuple[int, int]]] = [[(-1, -1)] * len(r) for r in rot]
     occurrences: dict[tuple[int, int], list[int]] = {}
@@ -224,6 +233,8 @@ def build_world(
         pos_arr = np.asarray(positions, dtype=float)
         if pos_arr.shape != (n, 2):
             raise _fail(name, f"positions must be {n} pairs [x, y], got shape {list(pos_arr.shape)}")
+        if not np.isfinite(pos_arr).all():
+            raise _fail(name, "positions must be finite numbers (no NaN or infinity)")
     feat_arr = None
     if features is not None:
         try:
@@ -232,6 +243,11 @@ def build_world(
             raise _fail(name, "features rows have different lengths") from None
         if feat_arr.ndim != 2 or feat_arr.shape[0] != n or feat_arr.shape[1] == 0:
             raise _fail(name, f"features must be {n} rows of equal length >= 1, got shape {list(feat_arr.shape)}")
+        if feat_arr.shape[1] > MAX_FEATURES:
+            raise _fail(name, f"feature vectors of length {feat_arr.shape[1]}, over the limit of {MAX_FEATURES} "
+                              "(MAX_FEATURES)")
+        if not (np.abs(feat_arr) <= MAX_FEATURE_ABS).all():  # also false for NaN
+            raise _fail(name, f"feature means must be finite numbers within +-{MAX_FEATURE_ABS:g} (MAX_FEATURE_ABS)")
     return World(
         name=name,
         rotation=rot,
@@ -275,6 +291,4 @@ def spec_from_json_obj(obj: Any, source: str) -> WorldSpec:
     try:
         return WorldSpec.model_validate(obj)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
-        raise WorldError(f"{source}: {loc}: {err['msg']}") from None
+        raise WorldError(f"{source}: {first_error(exc)}") from None
