@@ -119,4 +119,5 @@ def first_error(exc: Any) -> str:
     """``loc: message`` of a pydantic ``ValidationError``'s first error, on one line."""
     err = exc.errors()[0]
     loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
-    return f"{loc}: {err['msg']}"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{loc}: {msg}".replace("\n", " ")

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from .errors import OptionError
+from .errors import OptionError, clip
 
 
 def describe_options(model: type[BaseModel]) -> str:
@@ -27,17 +28,24 @@ def parse_kv(pairs: list[str] | None) -> dict[str, str]:
     return out
 
 
-def build_options(model: type[BaseModel], values: dict[str, Any], what: str) -> BaseModel:
-    """Validate ``values`` against ``model``; one-line error listing the valid options."""
+def build_options(model: type[BaseModel], values: dict[str, Any], what: str, strict: bool = False) -> BaseModel:
+    """Validate ``values`` against ``model``; one-line error listing the valid options.
+
+    ``strict`` is for values read from a JSON file (a competition): they are
+    validated as that JSON, in pydantic's strict mode, so ``"false"`` is not a
+    boolean and ``"100"`` not a number (arrays still fill tuples).  Command-line
+    ``K=V`` values are strings and are converted (lax)."""
     unknown = sorted(set(values) - set(model.model_fields))
     if unknown:
-        raise OptionError(f"unknown option {unknown[0]!r} for {what}; valid options: {describe_options(model)}")
+        raise OptionError(f"unknown option {clip(unknown[0])} for {what}; valid options: {describe_options(model)}")
     try:
+        if strict:
+            return model.model_validate_json(json.dumps(values), strict=True)
         return model(**values)
     except ValidationError as exc:
         err = exc.errors()[0]
         key = ".".join(str(x) for x in err["loc"])
         raise OptionError(
-            f"bad value {err.get('input')!r} for option {key!r} of {what}: {err['msg']}; "
+            f"bad value {clip(err.get('input'))} for option {key!r} of {what}: {err['msg']}; "
             f"valid options: {describe_options(model)}"
         ) from None

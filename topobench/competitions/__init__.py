@@ -15,48 +15,88 @@ seed of world ``i``, repeat ``k`` of suite ``s`` is drawn from
 
 from __future__ import annotations
 
-import json
 import zlib
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import OptionError
-from ..protocols import FeatureSettings, TrialSpec
+from ..jsonio import first_error, parse_json, read_text
+from ..names import Name
+from ..protocols import MAX_SEED, FeatureSettings, TrialSpec
+from ..stop import parse_stop
+
+#: most seeds per world in one suite plan
+MAX_REPEATS = 1000
+#: longest per-trial time limit, in seconds (a day)
+MAX_TIME_LIMIT_S = 86_400.0
+#: largest per-trial memory limit, in MB (1 TiB)
+MAX_MEMORY_MB = 1 << 20
+
+
+def _unique(values: list[str], what: str) -> list[str]:
+    dup = sorted({v for v in values if values.count(v) > 1})
+    if dup:
+        raise ValueError(f"{what} {dup[0]!r} is listed twice")
+    return values
 
 
 class SuitePlan(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    suite: str
-    worlds: int | None = Field(None, ge=1, description="the first K worlds (all when null)")
-    repeats: int = Field(1, ge=1, description="seeds per world")
+    suite: Name
+    worlds: int | None = Field(None, ge=1, description="the first K worlds (all when null); at most the suite's size")
+    repeats: int = Field(1, ge=1, le=MAX_REPEATS, description="seeds per world")
 
 
 class Track(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: Literal["strategies", "managers", "halting"]
-    suites: list[SuitePlan]
-    strategy: str = "lbe"
+    suites: list[SuitePlan] = Field(min_length=1)
+    strategy: Name = "lbe"
     strategy_options: dict[str, Any] = Field(default_factory=lambda: {"p": 0.99})
-    manager: str = "hma"
+    manager: Name = "hma"
     manager_options: dict[str, Any] = Field(default_factory=lambda: {"n": 100})
     stop: str = "cover:20000"
     features: FeatureSettings | None = None
-    exclude: list[str] = Field(default_factory=list, description="entry names left out of this track")
+    exclude: list[Name] = Field(default_factory=list, description="entry names left out of this track")
+
+    @field_validator("stop")
+    @classmethod
+    def _stop_rule(cls, v: str) -> str:
+        try:
+            parse_stop(v)
+        except OptionError as exc:  # pydantic reports ValueErrors with their location
+            raise ValueError(str(exc)) from None
+        return v
+
+    @model_validator(mode="after")
+    def _no_repeats(self) -> "Track":
+        _unique([p.suite for p in self.suites], "suite")
+        _unique(self.exclude, "excluded entry")
+        return self
 
 
 class Competition(BaseModel):
+    """A competition file.  Loading checks its structure, bounds and stop rules;
+    :func:`~topobench.competitions.validate.check_competition` then resolves its
+    names against the installed entries, before anything runs."""
+
     model_config = ConfigDict(extra="forbid")
-    name: str
-    version: str
-    description: str
-    seed: int = Field(ge=0)
-    time_limit_s: float = Field(120.0, gt=0)
-    memory_mb: int = Field(2048, ge=64)
-    tracks: list[Track]
+    name: Name
+    version: Name
+    description: str = Field(max_length=10_000)
+    seed: int = Field(ge=0, le=MAX_SEED)
+    time_limit_s: float = Field(120.0, gt=0, le=MAX_TIME_LIMIT_S)
+    memory_mb: int = Field(2048, ge=64, le=MAX_MEMORY_MB)
+    tracks: list[Track] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _tracks_once(self) -> "Competition":
+        _unique([t.name for t in self.tracks], "track")
+        return self
 
 
 def trial_seed(base: int, suite: str, world: int, repeat: int) -> int:
@@ -70,22 +110,22 @@ def shipped_names() -> list[str]:
 
 
 def load_competition(name_or_path: str) -> Competition:
+    """A shipped competition by name, or a ``.json`` file: bounded JSON, strict
+    types (``"1"`` is not a number), every bound and stop rule checked."""
     p = Path(name_or_path)
-    if p.suffix == ".json" and p.is_file():
-        text, source = p.read_text(), str(p)
+    if p.suffix == ".json" and p.exists():
+        text, source = read_text(p, OptionError, "competition file"), str(p)
     elif name_or_path in shipped_names():
         text = resources.files(__package__).joinpath(f"{name_or_path}.json").read_text()
         source = f"competition {name_or_path!r}"
     else:
         raise OptionError(f"unknown competition {name_or_path!r}; shipped: {', '.join(shipped_names())}, "
                           "or give a .json file")
+    raw = parse_json(text, source, OptionError)
     try:
-        return Competition.model_validate(json.loads(text))
-    except json.JSONDecodeError as exc:
-        raise OptionError(f"{source}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+        return Competition.model_validate(raw, strict=True)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise OptionError(f"{source}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+        raise OptionError(f"{source}: {first_error(exc)}") from None
 
 
 class Task(BaseModel):

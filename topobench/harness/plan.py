@@ -13,8 +13,8 @@ import hashlib
 import json
 from typing import Any
 
-from ..competitions import Competition, Task, Track, trial_seed
-from ..errors import OptionError
+from ..competitions import Competition, Task, trial_seed
+from ..competitions.validate import RegistryCatalog, resolve_entries, track_kind
 from ..plugins import Registry
 from ..protocols import TrialSpec
 
@@ -23,21 +23,14 @@ def _key(ident: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def entries_for(track: Track, reg: Registry) -> list[Any]:
-    kind = "manager" if track.name == "managers" else "strategy"
-    unknown = sorted(set(track.exclude) - set(reg.names(kind)))
-    if unknown:
-        raise OptionError(f"track {track.name!r} excludes unknown {kind} {unknown[0]!r}")
-    return [reg.get(kind, n) for n in reg.names(kind) if n not in track.exclude]
-
-
 def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
          entries: list[str] | None = None) -> list[Task]:
     tasks: list[Task] = []
+    by_track = resolve_entries(comp, RegistryCatalog(reg))
     for track in comp.tracks:
         if tracks and track.name not in tracks:
             continue
-        chosen = entries_for(track, reg)
+        chosen = [reg.get(track_kind(track), n) for n in by_track[track.name]]
         if entries:
             chosen = [e for e in chosen if e.name in entries]
         for sp in track.suites:

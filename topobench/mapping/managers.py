@@ -53,7 +53,7 @@ class DSTOptions(_Common):
 
 
 class HMAOptions(_Common):
-    n: int = Field(100, ge=1, description="hypotheses kept per level (N)")
+    n: int = Field(100, ge=1, le=MAX_RECOVER_N, description="hypotheses kept per level (N); at most MAX_RECOVER_N")
     use_features: bool = Field(False, description="rank with the feature agreement metric theta")
     omega: float = Field(2.0, gt=0, description="prune candidates with theta above omega")
     recover: bool = Field(False, description="when the set dies out, re-run the log with 2N and carry on")

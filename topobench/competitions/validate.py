@@ -1,0 +1,131 @@
+"""Resolving a loaded competition against the installed entries, before anything runs.
+
+:func:`~topobench.competitions.load_competition` checks what a file says on its
+own (structure, strict types, bounds, stop rules, names).  What it *refers to*
+is checked here: every suite, strategy and manager name, every option value,
+``--track`` and ``--entry``, and the number of trials — so a competition with
+an unknown manager or ``n=-1`` fails with one line and exit status 2 instead of
+running every trial as ``error`` and writing a board.
+
+The installed entries are seen through an :class:`EntryCatalog` — names,
+suite sizes and an option check, as data — not through plugin objects, so the
+same resolution runs on whatever discovery step lists the entries (today the
+in-process :class:`~topobench.plugins.Registry`, via :class:`RegistryCatalog`).
+:func:`resolve_entries` (which entries each track runs) is the one function a
+change to how tracks name their entries replaces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from ..errors import OptionError, clip
+from ..options import build_options
+from . import Competition, Track
+
+#: most trials one ``compete`` may plan (entries x worlds x repeats, summed over tracks)
+MAX_TRIALS = 1_000_000
+
+
+class EntryCatalog(Protocol):
+    """What resolution needs to know about the installed entries."""
+
+    def names(self, kind: str) -> list[str]:
+        """The registered names of ``kind`` (``strategy``, ``manager``, ``suite``), sorted."""
+        ...
+
+    def suite_size(self, name: str) -> int:
+        """How many worlds suite ``name`` holds."""
+        ...
+
+    def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
+        """Raise :class:`OptionError` (naming ``where``) unless ``values`` are valid
+        options of entry ``name``, with JSON's strict types."""
+        ...
+
+
+@dataclass(frozen=True)
+class RegistryCatalog:
+    """An :class:`EntryCatalog` over an in-process registry."""
+
+    reg: Any
+
+    def names(self, kind: str) -> list[str]:
+        return list(self.reg.names(kind))
+
+    def suite_size(self, name: str) -> int:
+        return len(self.reg.get("suite", name).create())
+
+    def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
+        entry = self.reg.get(kind, name)
+        build_options(entry.options, values, f"{where}: {kind} {name!r}", strict=True)
+
+
+def _known(catalog: EntryCatalog, kind: str, name: str, where: str) -> None:
+    names = catalog.names(kind)
+    if name not in names:
+        raise OptionError(f"{where}: unknown {kind} {clip(name)}; registered: {', '.join(names) or '(none)'}")
+
+
+def track_kind(track: Track) -> str:
+    """The kind of entry a track compares (the other one is held fixed)."""
+    return "manager" if track.name == "managers" else "strategy"
+
+
+def resolve_entries(comp: Competition, catalog: EntryCatalog) -> dict[str, list[str]]:
+    """Track name -> the entry names it runs: every registered entry of the
+    track's kind but the excluded ones (each of which must exist)."""
+    out = {}
+    for track in comp.tracks:
+        kind = track_kind(track)
+        for name in track.exclude:
+            _known(catalog, kind, name, f"competition {comp.name!r}, track {track.name!r}, exclude")
+        out[track.name] = [n for n in catalog.names(kind) if n not in track.exclude]
+    return out
+
+
+def _check_track(comp: Competition, track: Track, catalog: EntryCatalog) -> int:
+    """Check one track's fixed entries, options and suites; its worlds x repeats."""
+    where = f"competition {comp.name!r}, track {track.name!r}"
+    for kind, name, values in (("strategy", track.strategy, track.strategy_options),
+                               ("manager", track.manager, track.manager_options)):
+        if kind == track_kind(track):
+            continue  # the compared kind: each entry runs with its default options
+        _known(catalog, kind, name, where)
+        catalog.check_options(kind, name, values, where)
+    runs = 0
+    for sp in track.suites:
+        _known(catalog, "suite", sp.suite, where)
+        size = catalog.suite_size(sp.suite)
+        if sp.worlds is not None and sp.worlds > size:
+            raise OptionError(f"{where}: suite {sp.suite!r} has {size} worlds, fewer than the {sp.worlds} asked for")
+        runs += (size if sp.worlds is None else sp.worlds) * sp.repeats
+    return runs
+
+
+def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str] | None = None,
+                      entries: list[str] | None = None) -> int:
+    """Resolve and validate everything ``comp`` names, restricted to ``tracks``
+    and ``entries`` when given (``--track``, ``--entry``; each must name something
+    that would run).  Returns the number of trials; raises :class:`OptionError`."""
+    known_tracks = [t.name for t in comp.tracks]
+    for name in tracks or []:
+        if name not in known_tracks:
+            raise OptionError(f"--track {clip(name)}: competition {comp.name!r} has tracks {', '.join(known_tracks)}")
+    chosen = [t for t in comp.tracks if not tracks or t.name in tracks]
+    by_track = resolve_entries(comp, catalog)
+    running = {n for t in chosen for n in by_track[t.name]}
+    for name in entries or []:
+        if name not in running:
+            raise OptionError(f"--entry {clip(name)} is not an entry of the tracks run ({', '.join(t.name for t in chosen)});"
+                              f" their entries: {', '.join(sorted(running)) or '(none)'}")
+    total = 0
+    for track in chosen:
+        runs = _check_track(comp, track, catalog)
+        total += runs * len([n for n in by_track[track.name] if not entries or n in entries])
+    if total > MAX_TRIALS:
+        raise OptionError(f"competition {comp.name!r} plans {total} trials, over the limit of {MAX_TRIALS} "
+                          "(MAX_TRIALS); lower worlds or repeats")
+    return total
+
