@@ -51,14 +51,15 @@ def _features(text: str | None) -> dict[str, Any] | None:
     bad = sorted(set(kv) - {"sigma", "m"})
     if bad or "sigma" not in kv:
         raise OptionError(f"--features {text!r}: use sigma=S[,m=M]")
+    from pydantic import ValidationError
+
+    from .jsonio import first_error
+    from .protocols import FeatureSettings
+
     try:
-        sigma = float(kv["sigma"])
-        m = int(kv.get("m", 4))
-    except ValueError:
-        raise OptionError(f"--features {text!r}: sigma must be a number and m a whole number") from None
-    if sigma < 0 or not 1 <= m <= 64:
-        raise OptionError(f"--features {text!r}: need sigma >= 0 and 1 <= m <= 64")
-    return {"sigma": sigma, "m": m}
+        return FeatureSettings(**kv).model_dump()  # type: ignore[arg-type]
+    except ValidationError as exc:
+        raise OptionError(f"--features {text!r}: {first_error(exc)} (use sigma=S[,m=M])") from None
 
 
 @app.callback(invoke_without_command=True)
@@ -98,7 +99,7 @@ def run(
     manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
     stop: str = typer.Option("cover", "--stop", help="cover[:CAP] (default cap 20000), steps:T or halt[:CAP]"),
     features: Optional[str] = typer.Option(None, "--features", help="sigma=S[,m=M]: noisy feature vectors (off by default)"),
-    seed: int = typer.Option(0, "--seed", min=0, help="the trial's seed"),
+    seed: int = typer.Option(0, "--seed", min=0, max=2**64 - 1, help="the trial's seed"),
     save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
     record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in the recording"),
@@ -112,6 +113,11 @@ def run(
     from .protocols import TrialSpec
     from .reports import print_result
 
+    from .paths import check_output_file
+
+    for path, what in ((save_log, "--save-log"), (record, "--record")):
+        if path is not None:
+            check_output_file(path, what)  # before the trial runs, not after
     reg = _registry()
     spec = TrialSpec(world=world, strategy=strategy, strategy_options=parse_kv(strategy_option), manager=manager,
                      manager_options=parse_kv(manager_option), stop=stop, features=_features(features), seed=seed)
@@ -123,12 +129,12 @@ def run(
 
         observer = TrialRecorder(record, recording_id=recording_id(spec.model_dump_json()), top_k=record_top)
     outcome = run_trial(spec, reg, observer=observer)
-    if save_log is not None:
-        write_log(outcome.log, save_log)
-    if as_json:
+    if as_json:  # the result first: a log that cannot be written must not lose it
         _emit_json(outcome.result.model_dump(mode="json"))
     else:
         print_result(out, spec, outcome.result)
+    if save_log is not None:
+        write_log(outcome.log, save_log)
     if outcome.result.status in ("error", "invalid"):
         raise typer.Exit(1)
 
@@ -251,15 +257,31 @@ def leaderboard_cmd(
     """Re-render a leaderboard from a results file without rerunning anything."""
     from . import leaderboard as lb
     from .harness.compete import meta_path
-    from .harness.store import ResultsStore
+    from .harness.store import CompetitionRecord, ResultsStore, repair_hint
+    from .jsonio import read_json
+    from .paths import check_output_dir, check_output_file, same_file
 
     if not results.exists():
         raise OptionError(f"results file {results} does not exist")
-    store = ResultsStore(results)
+    store = ResultsStore(results, model=CompetitionRecord)  # reads; never writes its input
+    if store.torn_line is not None:
+        err.print(f"topobench: warning: ignored the torn last line {store.torn_line} of {results} (an interrupted "
+                  f"write); {repair_hint(results)} drops it", markup=False, highlight=False)
     if not len(store):
         raise OptionError(f"results file {results} holds no records")
+    names = sorted({r["competition"] for r in store.values()})
+    if len(names) > 1:
+        raise OptionError(f"results file {results} mixes competitions {', '.join(names)}; a board ranks one")
     mp = meta_path(results)
-    meta = json.loads(mp.read_text()) if mp.exists() else lb.environment()
+    meta = read_json(mp, OptionError, "results meta file") if mp.exists() else lb.environment()
+    if not isinstance(meta, dict):
+        raise OptionError(f"results meta file {mp}: not a JSON object")
+    if out_dir is not None:
+        check_output_dir(out_dir, "--out")
+        for board in lb.board_paths(names[0], out_dir):
+            check_output_file(board, "--out")
+            if same_file(board, results) or same_file(board, mp):
+                raise OptionError(f"--out {out_dir}: the leaderboard file {board} would overwrite its input")
     doc = lb.build(store.values(), meta)
     if out_dir is not None:
         lb.write(doc, out_dir)
@@ -268,6 +290,31 @@ def leaderboard_cmd(
     else:
         for t in lb.rich_tables(doc):
             out.print(t)
+
+
+results_app = typer.Typer(no_args_is_help=True, help="Look after results files.")
+app.add_typer(results_app, name="results")
+
+
+@results_app.command("repair")
+def results_repair(
+    results: Path = typer.Argument(..., help="a results file"),
+    drop_corrupt: bool = typer.Option(False, "--drop-corrupt", help="also drop every line that is not a valid record"),
+) -> None:
+    """Drop a torn last line (an interrupted write) from a results file.
+
+    Only bytes that are not a valid record are dropped — a last record without
+    its final newline is kept — and they are appended to FILE.dropped, not lost.
+    A corrupt line elsewhere is an error unless --drop-corrupt is given.
+    Reading a results file (compete, leaderboard) never changes it; this does."""
+    from .harness.store import repair
+
+    rep = repair(results, drop_corrupt)
+    if rep.aside is None:
+        out.print(f"{results}: nothing to repair ({rep.kept} records)", markup=False)
+        return
+    what = ([f"the torn last line {rep.torn}"] if rep.torn else []) + [f"corrupt line {n}" for n in rep.corrupt]
+    out.print(f"{results}: dropped {', '.join(what)} (saved in {rep.aside}); {rep.kept} records kept", markup=False)
 
 
 @app.command()
@@ -289,9 +336,35 @@ def reproduce(
     console.print(f"wrote {path}", markup=False)
 
 
+def _fail(message: str) -> None:
+    err.print(f"topobench: error: {' '.join(message.split())}", markup=False, highlight=False)
+    sys.exit(2)
+
+
 def main() -> None:
+    """Run the app; every user error ends as one line on stderr and exit status 2.
+
+    Typer's own usage errors (``--seed -1``, ``-n 0``, an unknown option) are
+    caught here too, instead of its boxed multi-line message; ``topobench``
+    alone (or a group alone) still prints the help."""
+    try:  # recent typer vendors click as typer._click; older ones use click itself
+        from typer._click import exceptions as cx
+    except ImportError:
+        from click import exceptions as cx  # type: ignore[no-redef]
+
     try:
-        app(standalone_mode=True)
-    except TopobenchError as exc:
-        err.print(f"topobench: error: {exc}", markup=False, highlight=False)
+        code = app(standalone_mode=False)
+    except cx.NoArgsIsHelpError as exc:
+        exc.show()
         sys.exit(2)
+    except cx.UsageError as exc:
+        where = exc.ctx.command_path + ": " if exc.ctx is not None else ""
+        _fail(where + exc.format_message())
+    except cx.ClickException as exc:
+        _fail(exc.format_message())
+    except cx.Abort:
+        err.print("topobench: aborted", markup=False, highlight=False)
+        sys.exit(130)
+    except TopobenchError as exc:
+        _fail(str(exc))
+    sys.exit(code if isinstance(code, int) else 0)

@@ -15,6 +15,7 @@ wrong map is unsolved; *median steps* is the cost.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 from collections import Counter, defaultdict
@@ -95,8 +96,6 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None)
 
 
 def environment() -> dict[str, Any]:
-    import os
-
     return {"topobench": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "platform": platform.platform(), "machine": platform.machine(), "cpus": os.cpu_count(),
             "date": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
@@ -154,10 +153,26 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def board_paths(competition: str, out_dir: Path) -> tuple[Path, Path]:
+    """The leaderboard's ``.json`` and ``.md`` files (the name is an identifier, never a path)."""
+    return out_dir / f"{competition}.json", out_dir / f"{competition}.md"
+
+
 def write(doc: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    j = out_dir / f"{doc['competition']}.json"
-    m = out_dir / f"{doc['competition']}.md"
-    j.write_text(json.dumps(doc, indent=1) + "\n")
-    m.write_text(markdown(doc))
+    """Write both files, each replaced whole (a temporary file renamed over it), so
+    a failure never leaves a half-written board; OSError becomes a one-line error."""
+    from .errors import TopobenchError
+
+    j, m = board_paths(doc["competition"], out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for path, text in ((j, json.dumps(doc, indent=1) + "\n"), (m, markdown(doc))):
+            tmp = path.with_name(f".{path.name}.tmp")
+            try:
+                tmp.write_text(text)
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+    except OSError as exc:
+        raise TopobenchError(f"cannot write the leaderboard into {out_dir}: {exc.strerror or exc}") from None
     return j, m

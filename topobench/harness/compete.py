@@ -24,11 +24,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .. import leaderboard
 from ..competitions import Competition, Task
+from ..competitions.validate import RegistryCatalog, check_competition
+from ..errors import OptionError
+from ..paths import check_output_dir, check_output_file, same_file
 from ..plugins import Registry
 from .executors import run_tasks
 from .isolation import Limits
 from .plan import plan
-from .store import ResultsStore
+from .store import CompetitionRecord, ResultsStore
 
 FAILED = ("error", "timeout", "oom", "invalid")
 
@@ -95,10 +98,14 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
             record: RecordPlan | None = None) -> CompeteOutcome:
+    check_competition(comp, RegistryCatalog(reg), tracks, entries)
+    check_outputs(comp, results, out_dir, record)
     tasks = plan(comp, reg, tracks, entries)
-    store = ResultsStore(results)
-    if store.dropped_torn_line:
-        console.print(f"note: dropped a torn last line of {results} (an interrupted write)")
+    store = ResultsStore(results, model=CompetitionRecord)
+    refuse_foreign(store, comp)
+    torn = store.drop_torn_line()
+    if torn is not None:
+        console.print(f"note: dropped the torn last line {torn} of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]
     skipped = len(tasks) - len(todo)
     limits = Limits(comp.time_limit_s, comp.memory_mb)
@@ -122,6 +129,30 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     board = leaderboard.build([r for r in records if r is not None], env)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None
     return CompeteOutcome(board, len(todo), skipped, failed, files)
+
+
+def check_outputs(comp: Competition, results: Path, out_dir: Path | None, record: RecordPlan | None) -> None:
+    """Every file and folder ``compete`` writes can be written, and none is another:
+    checked before anything runs (``--results DIR`` is an error, not a traceback)."""
+    check_output_file(results, "--results")
+    check_output_file(meta_path(results), "--results (its .meta.json)")
+    if out_dir is not None:
+        check_output_dir(out_dir, "--out")
+        for board in leaderboard.board_paths(comp.name, out_dir):
+            check_output_file(board, "--out")
+            if same_file(board, results) or same_file(board, meta_path(results)):
+                raise OptionError(f"--out {out_dir}: the leaderboard file {board} would overwrite the results file")
+    if record is not None:
+        check_output_dir(record.folder, "--record")
+
+
+def refuse_foreign(store: ResultsStore, comp: Competition) -> None:
+    """A results file belongs to one competition (any of its versions): appending
+    another's records would mix two boards in one file."""
+    other = sorted({r["competition"] for r in store.values()} - {comp.name})
+    if other:
+        raise OptionError(f"results file {store.path} holds records of competition {other[0]!r}, not {comp.name!r}; "
+                          "give another --results")
 
 
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,

@@ -1,10 +1,20 @@
 """The results store: one JSON line per finished trial, appended atomically.
 
 Each line is written with a single ``write`` on an ``O_APPEND`` descriptor and
-fsynced, so a SIGKILL at any moment leaves at most one torn last line; opening
-the store drops such a line (truncating the file back to its last newline)
-before appending again.  When a key appears twice (``--force``) the later
-record wins.
+fsynced, so a SIGKILL at any moment leaves at most one *torn* last line: bytes
+after the last newline that do not parse as a record.  When a key appears
+twice (``--force``) the later record wins.
+
+Reading never changes the file.  Every line is read with the bounded JSON
+reader and validated strictly (:class:`StoredRecord`: ``"solved": "false"``
+is refused, not counted as solved); a bad line that is not the last one is an
+error naming the line and ``topobench results repair``.  A last line without
+its final newline is a record like any other when it parses (it is kept, and
+the newline is written before the next record), and *torn* when it does not:
+a reader ignores it (:attr:`ResultsStore.torn_line` says where); a writer
+(``compete``, ``reproduce``) calls :meth:`ResultsStore.drop_torn_line`, which
+cuts exactly those bytes before the first append, and says so.
+:func:`repair` is the explicit, stand-alone version (``topobench results repair``).
 """
 
 from __future__ import annotations
@@ -12,36 +22,125 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, StringConstraints, ValidationError
 
 from ..errors import TopobenchError
+from ..jsonio import first_error, parse_json
+from ..names import Name
+from ..protocols import TrialResult
+
+
+class StoredResult(TrialResult):
+    """A stored trial result: :class:`TrialResult` plus what the executor adds;
+    fields added later by newer versions are kept as they are."""
+
+    model_config = ConfigDict(extra="allow")
+    peak_rss: int | None = None
+
+
+class StoredRecord(BaseModel):
+    """One line of a results file: its key and its result (any trial kind)."""
+
+    model_config = ConfigDict(extra="allow")
+    key: Annotated[str, StringConstraints(pattern=r"^[0-9a-f]{64}$")]
+    result: StoredResult
+
+
+class CompetitionRecord(StoredRecord):
+    """A line written by ``compete``: the fields a leaderboard groups by, too."""
+
+    competition: Name
+    competition_version: Name
+    track: Name
+    suite: Name
+    suite_version: str
+    suite_hash: str
+    entry: Name
+    plugin: str
+    plugin_version: str
+
+
+def repair_hint(path: Path, corrupt: bool = False) -> str:
+    return f"`topobench results repair {path}{' --drop-corrupt' if corrupt else ''}`"
+
+
+@dataclass(frozen=True)
+class Line:
+    number: int  #: 1-based
+    start: int  #: byte offset
+    end: int  #: byte offset after its newline (or the end of the file)
+    record: dict[str, Any] | None  #: None when the line is not a valid record
+    problem: str | None
+
+
+def scan(data: bytes, model: type[StoredRecord] = StoredRecord) -> list[Line]:
+    """Every non-blank line of a results file's bytes, validated against ``model``."""
+    out = []
+    pos = 0
+    number = 0
+    while pos < len(data):
+        nl = data.find(b"\n", pos)
+        end = len(data) if nl < 0 else nl + 1
+        number += 1
+        raw = data[pos:end]
+        if raw.strip():
+            record, problem = None, None
+            try:
+                obj = parse_json(raw.decode("utf-8"), "the line")
+                # validated, with every field present (the defaults filled in)
+                record = model.model_validate(obj, strict=True).model_dump(mode="json")
+            except UnicodeDecodeError:
+                problem = "not UTF-8 text"
+            except TopobenchError as exc:
+                problem = str(exc).removeprefix("the line: ")
+            except ValidationError as exc:
+                problem = first_error(exc)
+            out.append(Line(number, pos, end, record, problem))
+        pos = end
+    return out
 
 
 class ResultsStore:
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, model: type[StoredRecord] = StoredRecord) -> None:
         self.path = Path(path)
         self.records: dict[str, dict[str, Any]] = {}
-        self.dropped_torn_line = False
+        self.torn_line: int | None = None  #: the torn last line's number, while it is in the file
+        self._torn_at: int | None = None
+        self._needs_newline = False
         if self.path.exists():
-            self._load()
+            self._load(model)
 
-    def _load(self) -> None:
-        data = self.path.read_bytes()
-        end = data.rfind(b"\n") + 1
-        if end < len(data):
-            self.dropped_torn_line = True
-            with open(self.path, "r+b") as f:
-                f.truncate(end)
-            data = data[:end]
-        for n, line in enumerate(data.decode().splitlines(), 1):
-            if not line.strip():
-                continue
-            try:
-                rec = json.loads(line)
-                self.records[rec["key"]] = rec
-            except (json.JSONDecodeError, KeyError, TypeError):
-                raise TopobenchError(f"results file {self.path}: line {n} is not a result record") from None
+    def drop_torn_line(self) -> int | None:
+        """Cut a torn last line off the file (nothing else); its number, or None."""
+        if self._torn_at is None:
+            return None
+        with open(self.path, "r+b") as f:
+            f.truncate(self._torn_at)
+        dropped, self.torn_line, self._torn_at = self.torn_line, None, None
+        return dropped
+
+    def _load(self, model: type[StoredRecord]) -> None:
+        if self.path.is_dir():
+            raise TopobenchError(f"results file {self.path} is a directory")
+        try:
+            data = self.path.read_bytes()
+        except OSError as exc:
+            raise TopobenchError(f"results file {self.path}: cannot read: {exc.strerror or exc}") from None
+        lines = scan(data, model)
+        for line in lines:
+            if line.record is not None:
+                self.records[line.record["key"]] = line.record
+            elif line is lines[-1] and not data.endswith(b"\n"):
+                self.torn_line, self._torn_at = line.number, line.start
+            else:
+                raise TopobenchError(
+                    f"results file {self.path}: line {line.number} is not a result record ({line.problem}); "
+                    f"fix or delete that line, or run {repair_hint(self.path, corrupt=True)}")
+        self._needs_newline = bool(data) and not data.endswith(b"\n") and self._torn_at is None
 
     def __contains__(self, key: str) -> bool:
         return key in self.records
@@ -53,7 +152,12 @@ class ResultsStore:
         return len(self.records)
 
     def append(self, record: dict[str, Any]) -> None:
+        if self._torn_at is not None:
+            raise TopobenchError(f"results file {self.path} ends in a torn line {self.torn_line}; "
+                                 f"drop it first (drop_torn_line) or run {repair_hint(self.path)}")
         line = (json.dumps(record, sort_keys=True, separators=(",", ":")) + "\n").encode()
+        if self._needs_newline:
+            line = b"\n" + line
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
@@ -61,7 +165,52 @@ class ResultsStore:
             os.fsync(fd)
         finally:
             os.close(fd)
+        self._needs_newline = False
         self.records[record["key"]] = record
 
     def values(self) -> Iterable[dict[str, Any]]:
         return self.records.values()
+
+
+@dataclass(frozen=True)
+class Repair:
+    torn: int | None  #: the torn last line dropped, if any
+    corrupt: list[int]  #: the corrupt lines dropped (with ``drop_corrupt``)
+    kept: int  #: records left
+    aside: Path | None  #: where the dropped bytes went
+
+
+def repair(path: str | Path, drop_corrupt: bool = False) -> Repair:
+    """Drop a torn last line (and, with ``drop_corrupt``, every line that is not a
+    valid record), keeping the dropped bytes in ``<file>.dropped``.  Valid records
+    are never touched; without ``drop_corrupt`` a corrupt line other than a torn
+    last one is an error and nothing changes."""
+    p = Path(path)
+    if not p.is_file():
+        raise TopobenchError(f"results file {p}: {'is a directory' if p.is_dir() else 'no such file'}")
+    data = p.read_bytes()
+    lines = scan(data)
+    torn = lines[-1] if lines and lines[-1].record is None and not data.endswith(b"\n") else None
+    bad = [ln for ln in lines if ln.record is None and ln is not torn]
+    if bad and not drop_corrupt:
+        raise TopobenchError(f"results file {p}: line {bad[0].number} is not a result record ({bad[0].problem}); "
+                             f"{repair_hint(p, corrupt=True)} drops it (into {p}.dropped)")
+    dropped = bad + ([torn] if torn else [])
+    kept = sum(ln.record is not None for ln in lines)
+    if not dropped:
+        return Repair(None, [], kept, None)
+    aside = p.with_name(p.name + ".dropped")
+    with open(aside, "ab") as f:
+        for ln in dropped:
+            chunk = data[ln.start:ln.end]
+            f.write(chunk if chunk.endswith(b"\n") else chunk + b"\n")
+    if not bad:  # only the torn tail: shorten the file, every byte before it unchanged
+        with open(p, "r+b") as f:
+            f.truncate(torn.start)  # type: ignore[union-attr]
+    else:
+        drop = {ln.number for ln in dropped}
+        keep = b"".join(data[ln.start:ln.end] for ln in lines if ln.number not in drop)
+        tmp = p.with_name(p.name + ".repair-tmp")
+        tmp.write_bytes(keep)
+        os.replace(tmp, p)
+    return Repair(torn.number if torn else None, [ln.number for ln in bad], kept, aside)

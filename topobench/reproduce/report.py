@@ -23,6 +23,8 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     """Run what the store lacks; return this experiment's records (resumable)."""
     tasks = tasks_of(exp, quick)
     store = ResultsStore(results_dir / f"{exp.name}{'-quick' if quick else ''}.jsonl")
+    if (torn := store.drop_torn_line()) is not None:
+        console.print(f"note: dropped the torn last line {torn} of {store.path} (an interrupted write)")
     todo = [t for t in tasks if t.key not in store]
     console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
     if todo:

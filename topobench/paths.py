@@ -1,0 +1,61 @@
+"""Checking where output will go before anything runs.
+
+A trial that ran for minutes and then cannot write its log (``--save-log /``),
+or a competition whose ``--results`` is a folder, must fail before it starts:
+these checks run first and raise one-line :class:`~topobench.errors.OptionError`
+naming the option.  They look at the filesystem as it is (a path that appears
+later can still fail, and the writers turn that into a one-line error too).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .errors import OptionError
+
+
+def _existing_ancestor(p: Path) -> Path:
+    for a in p.absolute().parents:
+        if a.exists():
+            return a
+    return Path("/")
+
+
+def _creatable(p: Path, what: str) -> None:
+    """``p`` does not exist; its first existing ancestor must be a writable folder."""
+    a = _existing_ancestor(p)
+    if not a.is_dir():
+        raise OptionError(f"{what} {p}: {a} is a file, not a folder")
+    if not os.access(a, os.W_OK | os.X_OK):
+        raise OptionError(f"{what} {p}: folder {a} is not writable")
+
+
+def check_output_file(path: Path, what: str) -> None:
+    """``path`` can be written as a file (created, with its folders, or replaced)."""
+    if path.is_dir():
+        raise OptionError(f"{what} {path} is a folder; give a file name")
+    if path.exists():
+        if not os.access(path, os.W_OK) or not os.access(path.absolute().parent, os.W_OK | os.X_OK):
+            raise OptionError(f"{what} {path} is not writable")
+    else:
+        _creatable(path, what)
+
+
+def check_output_dir(path: Path, what: str) -> None:
+    """``path`` is, or can be created as, a writable folder."""
+    if path.exists():
+        if not path.is_dir():
+            raise OptionError(f"{what} {path} is a file; give a folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise OptionError(f"{what} {path} is not writable")
+    else:
+        _creatable(path, what)
+
+
+def same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (existing or not)."""
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b) or a.resolve() == b.resolve()
+    except OSError:
+        return False
