@@ -362,7 +362,7 @@ def main() -> None:
         _fail(where + exc.format_message())
     except cx.ClickException as exc:
         _fail(exc.format_message())
-    except cx.Abort:
+    except typer.Abort:
         err.print("topobench: aborted", markup=False, highlight=False)
         sys.exit(130)
     except TopobenchError as exc:

@@ -25,6 +25,7 @@ from pydantic import BaseModel
 
 from . import __version__, builtins, hookspecs
 from .errors import OptionError, TopobenchError, one_line
+from .names import NAME_RULE, is_name
 from .options import build_options
 from .strategies.base import NoOptions
 
@@ -85,8 +86,8 @@ class Registry:
 
     def _add(self, kind: str, plugin: str, version: str, name: str, factory: Callable[..., Any],
              options: type[BaseModel] | None = None, description: str = "") -> None:
-        if not isinstance(name, str) or not name:
-            raise TypeError(f"{kind} name must be a non-empty string, got {name!r}")
+        if not is_name(name):  # names become parts of file names (recordings, boards)
+            raise TypeError(f"{kind} name {name!r} is not a name: use {NAME_RULE}")
         if not callable(factory):
             raise TypeError(f"{kind} {name!r}: factory {factory!r} is not callable")
         opts = options or NoOptions
