@@ -137,6 +137,8 @@ CASES: list[tuple[Any, ...]] = [
     ("compete-executor", ["compete", "c.json", "--executor", "slurm"], {"c.json": _comp()}, "unknown executor 'slurm'"),
     ("compete-foreign-results", ["compete", "c.json", "--results", "r.jsonl"],
      {"c.json": _comp(), "r.jsonl": "".join(_lines())}, "holds records of competition 'standard', not 'bad'", SUB),
+    ("compete-executor-torn-results", ["compete", "c.json", "--executor", "slurm", "--results", "r.jsonl"],
+     {"c.json": _comp(), "r.jsonl": _lines(1)[0] + '{"key": "ab'}, "unknown executor 'slurm'"),
     ("compete-corrupt-results", ["compete", "c.json", "--results", "r.jsonl"],
      {"c.json": _comp(), "r.jsonl": _lines(1)[0] + "{oops\n" + _lines(2)[1]},
      "line 2 is not a result record (not valid JSON"),
@@ -166,6 +168,7 @@ CASES: list[tuple[Any, ...]] = [
     ("world-not-utf8", ["run", "--world", "w.json"], {"w.json": b"\xff\xfe"}, "not UTF-8 text"),
     ("world-nodelink-nan", ["run", "--world", "w.json"],
      {"w.json": '{"nodes": [{"id": 0, "x": NaN, "y": 0}], "links": []}'}, "NaN is not a number"),
+    ("world-suite-digits", ["run", "--world", "ci-tiny:" + BIG_INT], {}, "not of the form SUITE:INDEX"),
     ("world-suite-index", ["run", "--world", "ci-tiny:999"], {}, "has worlds 0..7, not 999"),
     ("world-suite-negative", ["run", "--world", "ci-tiny:-1"], {}, "not -1"),
     # --- observation logs -------------------------------------------------------------------------
@@ -208,6 +211,9 @@ CASES: list[tuple[Any, ...]] = [
     ("run-stop-sign", ["run", "--world", "ci-tiny:0", "--stop", "steps:+5"], {}, "is not a whole number"),
     ("run-p-2", ["run", "--world", "ci-tiny:0", "--strategy-option", "p=2"], {}, "option 'p'"),
     ("run-n-negative", ["run", "--world", "ci-tiny:0", "--manager-option", "n=-1"], {}, "option 'n'"),
+    ("run-option-inf", ["run", "--world", "ci-tiny:0", "--manager-option", "omega=inf"], {}, "must be a finite number"),
+    ("run-option-twice", ["run", "--world", "ci-tiny:0", "--features", "sigma=1,sigma=2"], {}, "'sigma' is given twice"),
+    ("run-save-log-proc", ["run", "--world", "ci-tiny:0", "--save-log", "/proc/x.json"], {}, "/proc is not writable"),
     ("run-option-form", ["run", "--world", "ci-tiny:0", "--strategy-option", "p"], {}, "not of the form KEY=VALUE"),
     ("run-unknown-strategy", ["run", "--world", "ci-tiny:0", "--strategy", "nope"], {}, "unknown strategy 'nope'"),
     ("run-no-world", ["run"], {}, "Missing option '--world'"),
@@ -234,6 +240,7 @@ CASES: list[tuple[Any, ...]] = [
      {"r.jsonl": json.dumps({**_record(), "competition": "../../x"}) + "\n"}, "is not a name"),
     ("lb-bad-key", ["leaderboard", "r.jsonl"], {"r.jsonl": json.dumps({**_record(), "key": "k"}) + "\n"},
      "key: String should match pattern"),
+    ("lb-a-world-file", ["leaderboard", "w.json"], {"w.json": _world()}, "line 1 is not a result record (key: Field"),
     ("lb-empty", ["leaderboard", "r.jsonl"], {"r.jsonl": ""}, "holds no records"),
     ("lb-mixed", ["leaderboard", "r.jsonl"],
      {"r.jsonl": _lines(1)[0] + json.dumps({**_record(), "key": "f" * 64, "competition": "other"}) + "\n"},
@@ -249,11 +256,17 @@ CASES: list[tuple[Any, ...]] = [
     # --- results repair -----------------------------------------------------------------------------
     ("repair-corrupt-middle", ["results", "repair", "r.jsonl"], {"r.jsonl": _lines(1)[0] + "{oops\n" + _lines(2)[1]},
      "line 2 is not a result record", SUB),
+    ("repair-not-results", ["results", "repair", "w.json"], {"w.json": _world()}, "line 1 is not a result record"),
+    ("repair-binary", ["results", "repair", "b"], {"b": b"\x00\x01"}, "not valid JSON"),
     ("repair-missing", ["results", "repair", "r.jsonl"], {}, "no such file"),
     ("repair-folder", ["results", "repair", "r"], {"r": None}, "is a directory"),
     # --- the rest of the command line ------------------------------------------------------------------
     ("check-unknown", ["check", "nope"], {}, "nope"),
     ("new-plugin-path", ["new-plugin", "../x"], {}, "plugin name '../x'"),
+    ("new-plugin-newline", ["new-plugin", "x\n"], {}, "plugin name 'x\\n'"),
+    ("new-plugin-dir-file", ["new-plugin", "x", "--dir", "f"], {"f": "x"}, "--dir f is a file"),
+    ("reproduce-results-file", ["reproduce", "fig8", "--results", "f"], {"f": "x"}, "--results f is a file"),
+    ("reproduce-executor", ["reproduce", "fig8", "--executor", "slurm"], {}, "unknown executor 'slurm'"),
     ("unknown-command", ["bogus"], {}, "No such command 'bogus'"),
 ]
 

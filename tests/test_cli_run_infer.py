@@ -82,7 +82,7 @@ def test_bad_logs_are_one_line_errors(cli, tmp_path, content, words):
     (["run", "--world", "paper-10-1.6:0", "--stop", "forever"], "unknown stop rule"),
     (["run", "--world", "paper-10-1.6:100"], "has worlds 0..99, not 100"),
     (["run", "--world", "nowhere.json"], "no such file"),
-    (["run", "--world", "paper-10-1.6:0", "--features", "sigma=-1"], "sigma >= 0"),
+    (["run", "--world", "paper-10-1.6:0", "--features", "sigma=-1"], "sigma: Input should be greater than or equal to 0"),
     (["infer", "missing.json"], "log missing.json: no such file"),
 ])
 def test_bad_arguments_are_one_line_errors_with_status_2(cli, args, words):

@@ -41,6 +41,10 @@ MAX_FILE_BYTES = 256 * 2**20
 #: a float that must be finite: what file models use instead of ``float``
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 
+#: how a syntax error's message starts (after the source): "not valid JSON: <why> (line L, column C)"
+NOT_JSON = "not valid JSON"
+
+
 class _Refused(Exception):
     """Raised inside ``json.loads``'s hooks; turned into the caller's error type."""
 
@@ -82,7 +86,7 @@ def parse_json(text: str, source: str, error: type[TopobenchError] = TopobenchEr
     try:
         value = json.loads(text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant)
     except json.JSONDecodeError as exc:
-        raise error(f"{source}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+        raise error(f"{source}: {NOT_JSON}: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except _Refused as exc:
         raise error(f"{source}: {exc}") from None
     except RecursionError:  # the C decoder guards its recursion; far past MAX_DEPTH

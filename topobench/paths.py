@@ -10,6 +10,7 @@ later can still fail, and the writers turn that into a one-line error too).
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 from .errors import OptionError
@@ -22,12 +23,25 @@ def _existing_ancestor(p: Path) -> Path:
     return Path("/")
 
 
+def _writable_dir(d: Path) -> bool:
+    """Whether files can be created in folder ``d``: permission bits, then (since
+    root passes every permission check, and /proc or a read-only mount still
+    refuse) a real attempt with an unnamed temporary file, which leaves nothing."""
+    if not os.access(d, os.W_OK | os.X_OK):
+        return False
+    try:
+        with tempfile.TemporaryFile(dir=d):
+            return True
+    except OSError:
+        return False
+
+
 def _creatable(p: Path, what: str) -> None:
     """``p`` does not exist; its first existing ancestor must be a writable folder."""
     a = _existing_ancestor(p)
     if not a.is_dir():
         raise OptionError(f"{what} {p}: {a} is a file, not a folder")
-    if not os.access(a, os.W_OK | os.X_OK):
+    if not _writable_dir(a):
         raise OptionError(f"{what} {p}: folder {a} is not writable")
 
 
@@ -36,7 +50,7 @@ def check_output_file(path: Path, what: str) -> None:
     if path.is_dir():
         raise OptionError(f"{what} {path} is a folder; give a file name")
     if path.exists():
-        if not os.access(path, os.W_OK) or not os.access(path.absolute().parent, os.W_OK | os.X_OK):
+        if not os.access(path, os.W_OK) or not _writable_dir(path.absolute().parent):
             raise OptionError(f"{what} {path} is not writable")
     else:
         _creatable(path, what)
@@ -47,7 +61,7 @@ def check_output_dir(path: Path, what: str) -> None:
     if path.exists():
         if not path.is_dir():
             raise OptionError(f"{what} {path} is a file; give a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
+        if not _writable_dir(path):
             raise OptionError(f"{what} {path} is not writable")
     else:
         _creatable(path, what)

@@ -28,13 +28,16 @@ _FILES = {
 
 def new_plugin(name: str, parent: Path) -> Path:
     """Write ``<parent>/topobench-<name>/``; refuses to overwrite anything."""
-    if not NAME_RE.match(name):
+    if not NAME_RE.fullmatch(name):
         raise OptionError(f"plugin name {name!r}: use lower-case letters, digits and single hyphens, e.g. my-walk")
     module = "topobench_" + name.replace("-", "_")
     dist = f"topobench-{name}"
     root = parent / dist
     if root.exists():
         raise OptionError(f"{root} already exists; choose another name or directory")
+    from .paths import check_output_dir
+
+    check_output_dir(parent, "--dir")
     values = {"name": name, "module": module, "dist": dist}
     tmpl = resources.files(__package__).joinpath("plugin_template")
     for src, dst in _FILES.items():

@@ -28,7 +28,7 @@ from ..competitions.validate import RegistryCatalog, check_competition
 from ..errors import OptionError
 from ..paths import check_output_dir, check_output_file, same_file
 from ..plugins import Registry
-from .executors import run_tasks
+from .executors import check_executor, run_tasks
 from .isolation import Limits
 from .plan import plan
 from .store import CompetitionRecord, ResultsStore
@@ -98,6 +98,7 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
             record: RecordPlan | None = None) -> CompeteOutcome:
+    check_executor(executor)
     check_competition(comp, RegistryCatalog(reg), tracks, entries)
     check_outputs(comp, results, out_dir, record)
     tasks = plan(comp, reg, tracks, entries)
@@ -123,8 +124,11 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
                 pass
     env = leaderboard.environment()
     mp = meta_path(results)
-    mp.parent.mkdir(parents=True, exist_ok=True)
-    mp.write_text(json.dumps(env, indent=1) + "\n")
+    try:
+        mp.parent.mkdir(parents=True, exist_ok=True)
+        mp.write_text(json.dumps(env, indent=1) + "\n")
+    except OSError as exc:  # the results are stored; only the provenance file failed
+        raise OptionError(f"cannot write {mp}: {exc.strerror or exc}; the results are in {results}") from None
     records = [store.get(t.key) for t in tasks]
     board = leaderboard.build([r for r in records if r is not None], env)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None

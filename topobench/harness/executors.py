@@ -93,6 +93,12 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
             cluster.close()
 
 
+def check_executor(executor: str) -> None:
+    """Fail on an unknown executor name before anything is planned or written."""
+    if executor not in EXECUTORS:
+        raise OptionError(f"unknown executor {executor!r}; use one of: {', '.join(EXECUTORS)}")
+
+
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
               scheduler: str | None = None, records: dict[str, Record] | None = None
               ) -> Iterator[tuple[Task, dict[str, Any]]]:
@@ -101,6 +107,5 @@ def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int
     records = records or {}
     if executor == "local":
         return run_local(tasks, limits, workers, records)
-    if executor == "dask":
-        return run_dask(tasks, limits, workers, scheduler, records)
-    raise OptionError(f"unknown executor {executor!r}; use one of: {', '.join(EXECUTORS)}")
+    check_executor(executor)
+    return run_dask(tasks, limits, workers, scheduler, records)

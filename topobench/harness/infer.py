@@ -53,7 +53,10 @@ def read_log(path: str | Path) -> ObservationLog:
 
 
 def write_log(log: ObservationLog, path: str | Path) -> None:
-    Path(path).write_text(log.model_dump_json(indent=None) + "\n")
+    try:
+        Path(path).write_text(log.model_dump_json(indent=None) + "\n")
+    except OSError as exc:
+        raise LogError(f"cannot write the log to {path}: {exc.strerror or exc}") from None
 
 
 @dataclass

@@ -10,8 +10,11 @@ reader and validated strictly (:class:`StoredRecord`: ``"solved": "false"``
 is refused, not counted as solved); a bad line that is not the last one is an
 error naming the line and ``topobench results repair``.  A last line without
 its final newline is a record like any other when it parses (it is kept, and
-the newline is written before the next record), and *torn* when it does not:
-a reader ignores it (:attr:`ResultsStore.torn_line` says where); a writer
+the newline is written before the next record), and *torn* when it is the
+start of a record cut short — it begins with ``{`` and is not complete JSON.
+(Anything else there, e.g. a whole JSON document that is not a record, is a
+corrupt line like any other: a file that is not a results file is never
+"repaired" away.)  A reader ignores a torn line (:attr:`ResultsStore.torn_line` says where); a writer
 (``compete``, ``reproduce``) calls :meth:`ResultsStore.drop_torn_line`, which
 cuts exactly those bytes before the first append, and says so.
 :func:`repair` is the explicit, stand-alone version (``topobench results repair``).
@@ -29,7 +32,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, StringConstraints, ValidationError
 
 from ..errors import TopobenchError
-from ..jsonio import first_error, parse_json
+from ..jsonio import NOT_JSON, first_error, parse_json
 from ..names import Name
 from ..protocols import TrialResult
 
@@ -75,6 +78,11 @@ class Line:
     end: int  #: byte offset after its newline (or the end of the file)
     record: dict[str, Any] | None  #: None when the line is not a valid record
     problem: str | None
+    cut: bool = False  #: starts like a record (``{``) but is not complete JSON
+
+    def torn(self, data: bytes) -> bool:
+        """Whether this is a torn last line of ``data`` (see the module docstring)."""
+        return self.cut and self.end == len(data) and not data.endswith(b"\n")
 
 
 def scan(data: bytes, model: type[StoredRecord] = StoredRecord) -> list[Line]:
@@ -88,18 +96,20 @@ def scan(data: bytes, model: type[StoredRecord] = StoredRecord) -> list[Line]:
         number += 1
         raw = data[pos:end]
         if raw.strip():
-            record, problem = None, None
+            record, problem, cut = None, None, False
             try:
-                obj = parse_json(raw.decode("utf-8"), "the line")
+                text = raw.decode("utf-8")
+                obj = parse_json(text, "the line")
                 # validated, with every field present (the defaults filled in)
                 record = model.model_validate(obj, strict=True).model_dump(mode="json")
             except UnicodeDecodeError:
                 problem = "not UTF-8 text"
             except TopobenchError as exc:
                 problem = str(exc).removeprefix("the line: ")
+                cut = problem.startswith(NOT_JSON) and raw.lstrip().startswith(b"{")
             except ValidationError as exc:
                 problem = first_error(exc)
-            out.append(Line(number, pos, end, record, problem))
+            out.append(Line(number, pos, end, record, problem, cut))
         pos = end
     return out
 
@@ -134,7 +144,7 @@ class ResultsStore:
         for line in lines:
             if line.record is not None:
                 self.records[line.record["key"]] = line.record
-            elif line is lines[-1] and not data.endswith(b"\n"):
+            elif line.torn(data):
                 self.torn_line, self._torn_at = line.number, line.start
             else:
                 raise TopobenchError(
@@ -190,7 +200,7 @@ def repair(path: str | Path, drop_corrupt: bool = False) -> Repair:
         raise TopobenchError(f"results file {p}: {'is a directory' if p.is_dir() else 'no such file'}")
     data = p.read_bytes()
     lines = scan(data)
-    torn = lines[-1] if lines and lines[-1].record is None and not data.endswith(b"\n") else None
+    torn = lines[-1] if lines and lines[-1].torn(data) else None
     bad = [ln for ln in lines if ln.record is None and ln is not torn]
     if bad and not drop_corrupt:
         raise TopobenchError(f"results file {p}: line {bad[0].number} is not a result record ({bad[0].problem}); "

@@ -238,6 +238,13 @@ def reproduce(names: list[str], quick: bool, out: Path, results_dir: Path, conso
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise OptionError(f"unknown experiment {unknown[0]!r}; known: {', '.join(EXPERIMENTS)}")
+    from ..harness.executors import check_executor
+    from ..paths import check_output_dir, check_output_file
+
+    check_executor(executor)
+    check_output_dir(results_dir, "--results")  # before hours of trials, not after
+    check_output_file(out, "--out")
+    check_output_dir(out.parent / "paper-reproduction", "--out (its figures folder)")
     sections = []
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]

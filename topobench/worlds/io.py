@@ -76,7 +76,8 @@ def _load(p: Path) -> World:
             g = nx.node_link_graph(obj, edges="links" if "links" in obj else "edges")
         except Exception as exc:
             raise WorldError(f"{p}: not valid node-link JSON ({exc})") from None
-        return _from_networkx(g, str(obj.get("graph", {}).get("name") or name), str(p))
+        graph = obj.get("graph")
+        return _from_networkx(g, str((graph.get("name") if isinstance(graph, dict) else None) or name), str(p))
     spec = spec_from_json_obj(obj, str(p))
     return World.from_spec(spec)
 
