@@ -23,6 +23,8 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     """Run what the store lacks; return this experiment's records (resumable)."""
     tasks = tasks_of(exp, quick)
     store = ResultsStore(results_dir / f"{exp.name}{'-quick' if quick else ''}.jsonl")
+    if (torn := store.drop_torn_line()) is not None:
+        console.print(f"note: dropped the torn last line {torn} of {store.path} (an interrupted write)")
     todo = [t for t in tasks if t.key not in store]
     console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
     if todo:
@@ -251,6 +253,13 @@ def reproduce(names: list[str], quick: bool, out: Path | None, results_dir: Path
     out = out or default_report(quick)
     if quick and out.is_file() and FULL_RUN in out.read_text():
         raise OptionError(f"--quick would replace {out}, the report of a full run; give --out another file")
+    from ..harness.executors import check_executor
+    from ..paths import check_output_dir, check_output_file
+
+    check_executor(executor)
+    check_output_dir(results_dir, "--results")  # before hours of trials, not after
+    check_output_file(out, "--out")
+    check_output_dir(out.parent / out.stem, "--out (its figures folder)")
     sections = []
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import WorldError
+from ..jsonio import read_json
 from . import interop
 from .world import World, spec_from_json_obj
 
@@ -41,12 +42,7 @@ def _load(p: Path) -> World:
         return interop.read_graphml(p)
     if suffix in interop.EDGELIST_SUFFIXES:
         return interop.read_edgelist(p)
-    try:
-        obj: Any = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise WorldError(f"{p}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}") from None
-    except UnicodeDecodeError:
-        raise WorldError(f"{p}: not a text file") from None
+    obj: Any = read_json(p, WorldError)
     if isinstance(obj, dict) and "nodes" in obj and ("links" in obj or "edges" in obj):
         return interop.node_link_world(obj, p)
     spec = spec_from_json_obj(obj, str(p))
