@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 RUN_FIELDS = {"status", "solved", "isomorphic", "rank", "cover_step", "vertex_cover_step", "steps", "max_hypotheses",
@@ -56,6 +57,22 @@ def test_run_with_features_and_a_world_file(cli, tmp_path):
     assert human.code == 0 and "50 steps" in human.out
 
 
+def test_features_sigma_is_a_standard_deviation_unless_told_otherwise(cli, tmp_path):
+    """The same trial seed draws the same standard normal z per mean and the same unit
+    noise e per visit: a feature is sigma z + e (std, the default) or sqrt(sigma) z + e."""
+    logs = {}
+    for extra in ("", ",sigma_is=std", ",sigma_is=variance"):
+        log = tmp_path / f"log{extra}.json"
+        r = cli("run", "--world", "ci-tiny:5", "--features", f"sigma=1e6{extra}", "--stop", "steps:10",
+                "--seed", "3", "--save-log", str(log))
+        assert r.code == 0, r.err
+        logs[extra] = np.array([o["features"] for o in json.loads(log.read_text())["observations"]])
+    assert np.array_equal(logs[""], logs[",sigma_is=std"])
+    z = (logs[""] - logs[",sigma_is=variance"]) / (1e6 - 1e3)
+    noise = logs[",sigma_is=variance"] - 1e3 * z
+    assert np.abs(noise).max() < 6 and np.abs(noise).std() > 0.3 and np.abs(logs[""]).max() > 1e5
+
+
 @pytest.mark.parametrize("content, words", [
     ("{oops", "not valid JSON: Expecting property name"),
     ('{"observations": [], "actions": []}', "observations"),
@@ -83,6 +100,8 @@ def test_bad_logs_are_one_line_errors(cli, tmp_path, content, words):
     (["run", "--world", "paper-10-1.6:100"], "has worlds 0..99, not 100"),
     (["run", "--world", "nowhere.json"], "no such file"),
     (["run", "--world", "paper-10-1.6:0", "--features", "sigma=-1"], "sigma >= 0"),
+    (["run", "--world", "paper-10-1.6:0", "--features", "sigma=4,sigma_is=range"], "sigma_is must be std"),
+    (["run", "--world", "paper-10-1.6:0", "--features", "sigma=4,spread=1"], "sigma_is=std|variance"),
     (["infer", "missing.json"], "cannot read"),
 ])
 def test_bad_arguments_are_one_line_errors_with_status_2(cli, args, words):

@@ -11,7 +11,7 @@ from topobench.errors import TreeTooLargeError
 from topobench.harness.lineage import TrueLineage, lineage_rank
 from topobench.mapping.managers import DSTOptions, FullOptions, HMAOptions, TreeManager, make_manager, replay
 from topobench.mapping.policy import KEEP_ALL, KEEP_DST, Policy
-from topobench.mapping.theta import theta_from_stats
+from topobench.mapping.theta import DISPERSIONS
 from topobench.protocols import Observation
 from topobench.robot import Robot
 from topobench.scoring import anchored_match, true_rank
@@ -205,15 +205,15 @@ def test_dst_readings_of_s_differ_by_a_vertex_of_slack():
     sigma=st.sampled_from([None, None, 1.0, 8.0]),
     omega=st.sampled_from([0.5, 2.0, 5.0]),
     multigraph=st.booleans(),
+    dispersion=st.sampled_from(DISPERSIONS),
 )
-def test_reference_and_fast_engines_agree(family, seed, steps, n, keep, sigma, omega, multigraph):
+def test_reference_and_fast_engines_agree(family, seed, steps, n, keep, sigma, omega, multigraph, dispersion):
     params = {"delaunay": {"n": 8, "ratio": 1.5}, "cycle": {"n": 6}, "prism": {"k": 4}, "grid": {"rows": 2, "cols": 4},
               "tree": {"n": 8}, "deg24": {"k": 3, "subdivide": 2}, "regular": {"n": 8, "d": 3}}[family]
     w = generate(family, seed, **params)
     _, obs, acts = random_log(w, steps, seed, sigma)
     if keep == "hma":
-        opts = dict(n=n, use_features=sigma is not None, omega=omega, multigraph=multigraph)
-        pol = Policy(n=n, use_features=sigma is not None, omega=omega, multigraph=multigraph)
+        pol = Policy(n=n, use_features=sigma is not None, omega=omega, multigraph=multigraph, dispersion=dispersion)
     else:
         pol = Policy(keep=KEEP_ALL if keep == "full" else KEEP_DST, cap=20_000, multigraph=multigraph,
                      dst_smallest="level" if keep == "dst-level" else "held")

@@ -44,7 +44,12 @@ def test_feature_means_and_noise():
     rng = np.random.default_rng(0)
     mu = draw_feature_means(20000, 8.0, rng)
     assert mu.shape == (20000, 4)
-    assert abs(mu.var() - 8.0) < 0.3          # sigma is the variance of the means
+    assert abs(mu.var() - 64.0) < 2.0         # by default sigma is the means' standard deviation
+    as_variance = draw_feature_means(20000, 8.0, np.random.default_rng(0), sigma_is="variance")
+    assert abs(as_variance.var() - 8.0) < 0.3
+    assert np.allclose(as_variance * np.sqrt(8.0), mu)   # the same draws, scaled
+    with pytest.raises(ValueError, match="sigma_is"):
+        draw_feature_means(3, 8.0, rng, sigma_is="range")
     obs = np.array([observe_features(mu[0], rng) for _ in range(5000)])
     assert np.allclose(obs.mean(0), mu[0], atol=0.1) and np.allclose(obs.var(0), 1.0, atol=0.1)
 

@@ -43,14 +43,18 @@ def _emit_json(doc: Any) -> None:
 
 
 def _features(text: str | None) -> dict[str, Any] | None:
+    """``--features sigma=S[,m=M][,sigma_is=std|variance]`` as FeatureSettings fields."""
     if text is None:
         return None
+    from typing import get_args
+
     from .options import parse_kv
+    from .protocols import SigmaIs
 
     kv = parse_kv([x for x in text.split(",") if x])
-    bad = sorted(set(kv) - {"sigma", "m"})
+    bad = sorted(set(kv) - {"sigma", "m", "sigma_is"})
     if bad or "sigma" not in kv:
-        raise OptionError(f"--features {text!r}: use sigma=S[,m=M]")
+        raise OptionError(f"--features {text!r}: use sigma=S[,m=M][,sigma_is=std|variance]")
     try:
         sigma = float(kv["sigma"])
         m = int(kv.get("m", 4))
@@ -58,7 +62,11 @@ def _features(text: str | None) -> dict[str, Any] | None:
         raise OptionError(f"--features {text!r}: sigma must be a number and m a whole number") from None
     if sigma < 0 or not 1 <= m <= 64:
         raise OptionError(f"--features {text!r}: need sigma >= 0 and 1 <= m <= 64")
-    return {"sigma": sigma, "m": m}
+    sigma_is = str(kv.get("sigma_is", "std"))
+    if sigma_is not in get_args(SigmaIs):
+        raise OptionError(f"--features {text!r}: sigma_is must be std (sigma is the means' standard deviation) "
+                          "or variance")
+    return {"sigma": sigma, "m": m, "sigma_is": sigma_is}
 
 
 @app.callback(invoke_without_command=True)
@@ -97,7 +105,9 @@ def run(
     manager: str = typer.Option("hma", "--manager", help="manager name"),
     manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
     stop: str = typer.Option("cover", "--stop", help="cover[:CAP] (default cap 20000), steps:T or halt[:CAP]"),
-    features: Optional[str] = typer.Option(None, "--features", help="sigma=S[,m=M]: noisy feature vectors (off by default)"),
+    features: Optional[str] = typer.Option(
+        None, "--features", help="sigma=S[,m=M][,sigma_is=std|variance]: noisy feature vectors (off by default); "
+        "sigma is the standard deviation of the vertices' feature means unless sigma_is=variance"),
     seed: int = typer.Option(0, "--seed", min=0, help="the trial's seed"),
     save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
     record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),

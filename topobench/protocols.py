@@ -8,7 +8,7 @@ from a strategy's arguments leads back to the world.
 
 from __future__ import annotations
 
-from typing import Any, Final, Protocol, runtime_checkable
+from typing import Any, Final, Literal, Protocol, runtime_checkable
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -135,13 +135,20 @@ class WorldSource(Protocol):
     def __getitem__(self, i: int) -> Any: ...
 
 
+#: how a feature setting's sigma is read: a standard deviation or a variance of the vertices' means
+SigmaIs = Literal["std", "variance"]
+
+
 class FeatureSettings(BaseModel):
-    """Feature vectors for a trial (paper §V-B): means ~ N(0, sigma I_m)."""
+    """Feature vectors for a trial (paper §V-B): means ~ N(0, s^2 I_m), where s is
+    sigma when ``sigma_is == "std"`` (the default: the paper's numbers fit it)
+    and sqrt(sigma) when ``"variance"`` (the paper's wording)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     sigma: float = Field(ge=0)
     m: int = Field(4, ge=1, le=64)
+    sigma_is: SigmaIs = "std"
 
 
 class TrialSpec(BaseModel):

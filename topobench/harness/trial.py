@@ -80,7 +80,8 @@ def _stage(spec: TrialSpec, reg: Registry, world: World | None) -> tuple[World, 
         world = resolve_world(spec.world, reg)
     strategy_seed, means_rng, noise_rng = trial_seeds(spec.seed)
     if spec.features is not None:
-        world = world.with_features(draw_feature_means(world.n, spec.features.sigma, means_rng, spec.features.m))
+        fs = spec.features
+        world = world.with_features(draw_feature_means(world.n, fs.sigma, means_rng, fs.m, fs.sigma_is))
     return world, Robot(world, 0, feature_rng=noise_rng), strategy_seed
 
 

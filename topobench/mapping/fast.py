@@ -59,9 +59,9 @@ def _is_neighbour(part: np.ndarray, h: int, v: int, dv: int, w: int) -> bool:
 
 
 @njit(cache=True)
-def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair):
+def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm):
     """Theta of row ``h`` after observation ``f`` is assigned to vertex ``w``
-    (``w == nv``: a new vertex).  Fills ``newlam[0]`` and ``newpair[j]`` with the
+    (``w == nv``: a new vertex), with dispersion ``norm``.  Fills ``newlam[0]`` and ``newpair[j]`` with the
     changed dispersions.  The order of additions matches the reference engine,
     which first adds ``f`` to the vertex's statistics."""
     m = f.shape[0]
@@ -80,7 +80,7 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair):
             sw[a] = fsum[h, w, a] + f[a]
             for b in range(m):
                 Sw[a, b] = fout[h, w, a, b] + f[a] * f[b]
-    newlam[0] = dispersion(nw, sw, Sw)
+    newlam[0] = dispersion(nw, sw, Sw, norm)
     if k == 1:
         return 1.0
     su = np.empty(m)
@@ -92,7 +92,7 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair):
             su[a] = sw[a] + fsum[h, j, a]
             for b in range(m):
                 Su[a, b] = Sw[a, b] + fout[h, j, a, b]
-        newpair[j] = dispersion(nw + cnt[h, j], su, Su)
+        newpair[j] = dispersion(nw + cnt[h, j], su, Su, norm)
     best = newlam[0] / min_excluding(newpair, nv, w)
     for i in range(nv):
         if i == w:
@@ -127,7 +127,7 @@ def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
 
 @njit(cache=True)
 def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
-                  cnt, fsum, fout, lam, plam, f, w1, w2, omega,
+                  cnt, fsum, fout, lam, plam, f, w1, w2, omega, norm,
                   b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair):
     """Pass 1: score every candidate of every parent as blocks; returns the block count."""
     H = nv.shape[0]
@@ -149,7 +149,7 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
             if use_feat:
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair, norm)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
             else:
                 b_theta[nb] = 1.0
@@ -166,7 +166,7 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
                     continue
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair, norm)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
@@ -190,7 +190,7 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
         if use_feat:
-            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, x, f, newlam, newpair)
+            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, x, f, newlam, newpair, norm)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
         else:
             b_theta[nb] = 1.0
@@ -426,7 +426,7 @@ class FastEngine:
             st.cnt[0, 0] = 1
             st.fsum[0, 0] = f
             st.fout[0, 0] = np.outer(f, f)
-            st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0])
+            st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm)
             st.theta[0] = 1.0
         self.store = st
 
@@ -458,7 +458,7 @@ class FastEngine:
         b_pair = np.empty((maxb, st.vcap + 1) if use_feat else (1, 1))
         fv = np.zeros(max(st.m, 1)) if f is None or not use_feat else np.asarray(f, dtype=float)
         nb = _count_blocks(st.nv, st.npend, st.posv, st.posr, st.deg, st.part, st.tpd, r, d, pol.multigraph,
-                           use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega,
+                           use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega, pol.norm,
                            b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
         n_cand = int(b_count[:nb].sum())
         held_smallest = int(st.nv[:H].min()) if pol.dst_smallest == "held" and H else -1

@@ -26,6 +26,7 @@ from ..protocols import Observation
 from .fast import FastEngine
 from .policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
 from .reference import ReferenceEngine
+from .theta import Dispersion
 
 MAX_RECOVER_N = 1 << 20
 ENGINES = {"fast": FastEngine, "reference": ReferenceEngine}
@@ -56,6 +57,9 @@ class HMAOptions(_Common):
     n: int = Field(100, ge=1, description="hypotheses kept per level (N)")
     use_features: bool = Field(False, description="rank with the feature agreement metric theta")
     omega: float = Field(2.0, gt=0, description="prune candidates with theta above omega")
+    dispersion: Dispersion = Field(
+        "trace", description="the norm of each vertex's feature covariance in theta: trace (the paper's numbers "
+        "fit it), spectral (largest eigenvalue) or frobenius")
     recover: bool = Field(False, description="when the set dies out, re-run the log with 2N and carry on")
 
 
@@ -67,7 +71,8 @@ def policy_for(kind: str, opts: BaseModel) -> Policy:
         return Policy(keep=KEEP_DST, gamma=opts.gamma, c=opts.c, cap=opts.cap,  # type: ignore[attr-defined]
                       dst_smallest=opts.smallest, **common)  # type: ignore[attr-defined]
     o: HMAOptions = opts  # type: ignore[assignment]
-    return Policy(keep=KEEP_TOP_N, n=o.n, use_features=o.use_features, omega=o.omega, **common)
+    return Policy(keep=KEEP_TOP_N, n=o.n, use_features=o.use_features, omega=o.omega, dispersion=o.dispersion,
+                  **common)
 
 
 class TreeManager:

@@ -12,7 +12,8 @@ Ranking (paper §IV): ``h_w = W1/x + W2/(y+1)`` for ``x`` vertices and ``y``
 pending gateways.  The defaults ``W1 = 1e6, W2 = 1`` make the order strictly
 lexicographic (fewer vertices, then fewer pending gateways) for every model
 below 1000 vertices.  With features, ``theta > omega`` prunes a candidate and
-``h_w`` is divided by ``theta``.
+``h_w`` is divided by ``theta``; ``dispersion`` names the covariance norm theta
+is built from (:mod:`.theta`).
 
 Ties are broken by the parent's rank, then by the candidate's place among its
 parent's children: the edge already joined (one child), or joins to existing
@@ -24,6 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal
+
+from .theta import Dispersion, dispersion_code
 
 KEEP_TOP_N, KEEP_DST, KEEP_ALL = 0, 1, 2
 
@@ -43,6 +46,13 @@ class Policy:
     #: DST's s: the smallest model ``held`` before the observation, or the smallest
     #: candidate of the new ``level`` (see ``DSTOptions.smallest``)
     dst_smallest: Literal["held", "level"] = "held"
+    #: the norm of the per-vertex sample covariance theta uses (``theta.DISPERSIONS``)
+    dispersion: Dispersion = "trace"
+
+    @property
+    def norm(self) -> int:
+        """``dispersion`` as the code the engines' compiled loops take."""
+        return dispersion_code(self.dispersion)
 
     @property
     def limit(self) -> int:

@@ -37,7 +37,9 @@ class Hyp:
         return Hyp(list(self.degrees), [list(p) for p in self.partner], self.position,
                    list(self.counts), list(self.sums), list(self.outers), self.theta)
 
-    def observe(self, v: int, f: np.ndarray | None) -> None:
+    def observe(self, v: int, f: np.ndarray | None, norm: int) -> None:
+        """Add feature vector ``f`` to vertex ``v`` (a new vertex when ``v`` is the
+        next number) and recompute theta with dispersion ``norm``."""
         if f is None:
             return
         if v == len(self.counts):
@@ -48,16 +50,16 @@ class Hyp:
             self.counts[v] += 1
             self.sums[v] = self.sums[v] + f
             self.outers[v] = self.outers[v] + np.outer(f, f)
-        self.theta = theta_from_stats(self.counts, self.sums, self.outers)
+        self.theta = theta_from_stats(self.counts, self.sums, self.outers, norm)
 
 
-def root(degree: int, f: np.ndarray | None) -> Hyp:
+def root(degree: int, f: np.ndarray | None, norm: int) -> Hyp:
     h = Hyp([degree], [[None] * degree], (0, 0))
-    h.observe(0, f)
+    h.observe(0, f, norm)
     return h
 
 
-def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool) -> list[Hyp]:
+def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, norm: int) -> list[Hyp]:
     """Every consistent child after action ``r`` and observed degree ``d``, in candidate order."""
     v, ref = h.position
     p = (ref + r) % h.degrees[v]
@@ -68,7 +70,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool) -> 
         if h.degrees[w] == d:
             c = h.copy()
             c.position = (w, s)
-            c.observe(w, f)
+            c.observe(w, f, norm)
             out.append(c)
         return out
     neighbours = {q[0] for q in h.partner[v] if q is not None}
@@ -80,7 +82,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool) -> 
                 c = h.copy()
                 c.partner[v][p], c.partner[w][s] = (w, s), (v, p)
                 c.position = (w, s)
-                c.observe(w, f)
+                c.observe(w, f, norm)
                 out.append(c)
     c = h.copy()
     new = len(c.degrees)
@@ -88,7 +90,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool) -> 
     c.partner.append([None] * d)
     c.partner[v][p], c.partner[new][0] = (new, 0), (v, p)
     c.position = (new, 0)
-    c.observe(new, f)
+    c.observe(new, f, norm)
     out.append(c)
     return out
 
@@ -105,13 +107,13 @@ class ReferenceEngine:
 
     def __init__(self, policy: Policy, degree: int, features: np.ndarray | None) -> None:
         self.policy = policy
-        self.hyps = [root(degree, features)]
+        self.hyps = [root(degree, features, policy.norm)]
 
     def candidates(self, parents: list[Hyp], r: int, d: int, f: np.ndarray | None) -> list[Hyp]:
         """The children of ``parents`` (a level, in rank order) in generation order:
         parent by parent, each parent's in candidate order — the order ranking ties keep,
         and the order Table III's "first hypotheses generated" are counted in."""
-        return [c for h in parents for c in children(h, r, d, f, self.policy.multigraph)]
+        return [c for h in parents for c in children(h, r, d, f, self.policy.multigraph, self.policy.norm)]
 
     def step(self, r: int, d: int, f: np.ndarray | None) -> int:
         """Expand every hypothesis; keep what the policy keeps.  Returns the number of candidates."""

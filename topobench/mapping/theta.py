@@ -1,11 +1,24 @@
 """The feature-vector agreement metric theta (paper §IV-B).
 
 A hypothesis assigns each observation to a vertex, giving per-vertex sets
-``Gamma_i``.  Dispersion ``lambda(Gamma)`` is the spectral norm (largest
-eigenvalue) of the sample covariance for ``|Gamma| > 1`` and ``M`` for a
-singleton.  ``Lambda_i = lambda_i / min_{j != i} lambda(Gamma_i U Gamma_j)`` and
+``Gamma_i``.  Dispersion ``lambda(Gamma)`` is a norm of the sample covariance
+for ``|Gamma| > 1`` and ``M`` (the feature length) for a singleton.
+``Lambda_i = lambda_i / min_{j != i} lambda(Gamma_i U Gamma_j)`` and
 ``theta = max_i Lambda_i``.  A one-vertex hypothesis has no pairs; its theta is
 defined as 1 (neutral).
+
+The paper does not say which norm.  Three are offered (the manager option
+``dispersion``), by code so the compiled loops can branch on an integer:
+
+* ``trace`` (default) — the sum of the variances.  The paper's reason for the
+  singleton value, "a fair weighting for nodes visited only once", holds for
+  it: a well-sampled true vertex with unit noise has trace ``M``, the same as
+  a singleton.  With it (and sigma a standard deviation) Table IV, Fig. 17
+  and Fig. 14 come out as the paper's.
+* ``spectral`` — the largest eigenvalue (the 2-norm of a covariance); 1 for a
+  well-sampled true vertex, so a singleton weighs ``M`` times more.
+* ``frobenius`` — the root of the sum of squared entries; ``sqrt(M)`` for a
+  well-sampled true vertex.
 
 Everything is computed from per-vertex sufficient statistics — count ``n``,
 sum ``s`` and sum of outer products ``S`` — so a union's dispersion costs
@@ -15,8 +28,13 @@ single implementation both engines call, so their thetas agree to the bit.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from numba import njit
+
+#: a dispersion norm's name (the manager option ``dispersion``)
+Dispersion = Literal["trace", "spectral", "frobenius"]
 
 
 @njit(cache=True)
@@ -63,8 +81,21 @@ def largest_eigenvalue(a: np.ndarray) -> float:
     return best
 
 
+#: the dispersion norms by name, in the order of their codes
+DISPERSIONS = ("trace", "spectral", "frobenius")
+TRACE, SPECTRAL, FROBENIUS = 0, 1, 2
+
+
+def dispersion_code(name: str) -> int:
+    """The integer the compiled loops branch on, for a norm's name."""
+    return DISPERSIONS.index(name)
+
+
 @njit(cache=True)
-def dispersion(n: int, s: np.ndarray, S: np.ndarray) -> float:
+def dispersion(n: int, s: np.ndarray, S: np.ndarray, norm: int) -> float:
+    """``lambda`` of a set of ``n`` vectors with sum ``s`` and sum of outer products
+    ``S``: norm ``norm`` (a code of :data:`DISPERSIONS`) of the sample covariance
+    (``n - 1`` denominator, as ``numpy.cov``), or ``M`` for a singleton."""
     m = s.shape[0]
     if n <= 1:
         return float(m)
@@ -72,17 +103,29 @@ def dispersion(n: int, s: np.ndarray, S: np.ndarray) -> float:
     for a in range(m):
         for b in range(m):
             cov[a, b] = (S[a, b] - s[a] * s[b] / n) / (n - 1)
-    return largest_eigenvalue(cov)
+    if norm == TRACE:
+        tr = 0.0
+        for a in range(m):
+            tr += cov[a, a]
+        return tr
+    if norm == FROBENIUS:
+        sq = 0.0
+        for a in range(m):
+            for b in range(m):
+                sq += cov[a, b] * cov[a, b]
+        return np.sqrt(sq)
+    return largest_eigenvalue(cov)  # a covariance is positive semidefinite: its 2-norm
 
 
-def theta_from_stats(counts: list[int], sums: list[np.ndarray], outers: list[np.ndarray]) -> float:
+def theta_from_stats(counts: list[int], sums: list[np.ndarray], outers: list[np.ndarray], norm: int) -> float:
     """The definition, pair by pair: the readable oracle the fast engine is tested against."""
     k = len(counts)
     if k == 1:
         return 1.0
-    lam = [dispersion(counts[i], sums[i], outers[i]) for i in range(k)]
+    lam = [dispersion(counts[i], sums[i], outers[i], norm) for i in range(k)]
     pair = [[0.0] * k for _ in range(k)]
     for i in range(k):
         for j in range(i + 1, k):
-            pair[i][j] = pair[j][i] = dispersion(counts[i] + counts[j], sums[i] + sums[j], outers[i] + outers[j])
+            pair[i][j] = pair[j][i] = dispersion(counts[i] + counts[j], sums[i] + sums[j], outers[i] + outers[j],
+                                                 norm)
     return max(lam[i] / min(pair[i][j] for j in range(k) if j != i) for i in range(k))
