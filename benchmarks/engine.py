@@ -62,12 +62,11 @@ def main() -> None:
                  if top else " (the set died out)"))
     print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
 
-    # Features, as trials run (LBE 0.99, HMA N = 100, omega = 2, 30-node worlds).  At
-    # sigma = 8 (a variance, as DESIGN.md fixes it) the set dies out within tens of
-    # steps on these worlds (see the closing note of issue 3), so its time says
-    # little; at sigma = 256 (standard deviation 16) most runs reach edge coverage,
-    # which is the cost the goal is about.
-    for sigma in (8.0, 256.0):
+    # Features, as trials run (LBE 0.99, HMA N = 100, omega = 2, 30-node worlds), under
+    # the default reading (trace dispersion, sigma a standard deviation).  At sigma = 4
+    # the set often dies out early, so its time says little; at sigma = 16 most runs
+    # reach edge coverage, which is the cost the goal is about.
+    for sigma in (4.0, 16.0):
         walls, covered = [], []
         for i in range(8):
             spec = TrialSpec(world=f"paper-30-1.6:{i}", strategy="lbe", strategy_options={"p": 0.99}, manager="hma",

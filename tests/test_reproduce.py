@@ -20,7 +20,11 @@ def test_quick_reproduction_writes_every_section_beside_the_papers_numbers(tmp_p
     assert (tmp_path / "lb" / "paper-reproduction" / "fig8.png").exists() or "![fig8]" not in text
     again = run_cli("reproduce", "fig14", "--quick", "--out", str(report), "--results", str(tmp_path / "res"),
                     env={"TOPOBENCH_PLUGINS": ""})
-    assert "2 already done, running 0" in again.out
+    n = len(tasks_of(EXPERIMENTS["fig14"], True))
+    assert f"{n} trials, {n} already done, running 0" in again.out
+    for reading in ("trace/std", "spectral/variance", "frobenius/std"):   # a row per reading of the metric
+        assert f"| a: N=8, omega=2 | {reading} | 8 |" in text and f"| {reading} | 16 | 1.0 |" in text
+    assert (tmp_path / "lb" / "paper-reproduction" / "fig17.png").exists() or "![fig17]" not in text
 
 
 def test_unknown_experiment_is_a_one_line_error(tmp_path):
@@ -39,6 +43,35 @@ def test_summary_arithmetic_and_the_report_row():
     assert row["median_cover"] == 20 and row["ci"][0] < 0.75 < row["ci"][1]
     text = section(exp, True, [row], None, None)
     assert exp.paper in text and "| s | 4 | 0.75 |" in text
+
+
+@pytest.mark.parametrize("name", ["fig17", "table4", "fig14"])
+def test_feature_experiments_run_every_reading_of_the_metric_and_say_which_in_the_spec(name):
+    from topobench.reproduce import READINGS
+
+    grid = EXPERIMENTS[name].grid(False)
+    featured = [(labels, spec) for labels, spec in grid if spec.features is not None]
+    assert {labels["reading"] for labels, _ in featured} == {f"{d}/{s}" for d, s in READINGS}
+    assert len(READINGS) == 6 and READINGS[0] == ("trace", "std")  # the defaults, first
+    for labels, spec in featured:
+        norm, sigma_is = labels["reading"].split("/")
+        assert spec.manager_options["dispersion"] == norm and spec.manager_options["use_features"]
+        assert spec.features.sigma_is == sigma_is
+    per_reading = {r: sum(1 for lb, _ in featured if lb["reading"] == r) for r in {lb["reading"] for lb, _ in featured}}
+    assert len(set(per_reading.values())) == 1  # the same trials under each reading
+    assert all("reading" not in labels for labels, spec in grid if spec.features is None)
+
+
+def test_a_plot_with_two_x_labels_draws_a_panel_for_each(tmp_path):
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    from topobench.reproduce.report import plot
+
+    rows = [{"reading": rd, "sigma": s, "solved": 0.5, "ci": [0.2, 0.8]} for rd in ("a", "b") for s in (1.0, 8.0)]
+    rows += [{"reading": rd, "omega": o, "solved": 1.0, "ci": [1.0, 1.0]} for rd in ("a", "b") for o in (1.5, 3.0)]
+    one, two = (plot(EXPERIMENTS[name], rows, tmp_path / f"{name}.png") for name in ("table4", "fig17"))
+    assert imread(two).shape[1] == 2 * imread(one).shape[1] == 2 * 6 * 110
 
 
 def test_quick_grids_are_smaller_and_keys_unique():

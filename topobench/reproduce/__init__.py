@@ -17,6 +17,11 @@ Table III are not one manager on one walk; their trials run a *kind*
 (:mod:`.kinds`) that replays one recorded walk through several managers, and
 report ``measures`` that the summary aggregates (fractions of booleans with a
 bootstrap CI; mean, sd and median of numbers).
+
+The feature experiments (Fig. 17, Table IV, Fig. 14) run under every reading of
+the feature metric the paper leaves open (:data:`READINGS`: the dispersion norm
+of theta, and whether sigma is a standard deviation or a variance), a row each,
+so the report shows which reading the paper's numbers support.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ class Experiment:
     paper: str                         #: the paper's numbers / claim, as text for the report
     group_by: tuple[str, ...]          #: label keys a row of the summary is keyed by
     grid: Callable[[bool], Grid]       #: quick -> trials
-    x: str | None = None               #: label plotted on the x axis (None: no plot)
+    x: str | tuple[str, ...] | None = None  #: label(s) plotted on the x axis, a panel each (None: no plot)
     series: str | None = None          #: label distinguishing plotted lines
     y: tuple[str, ...] = ("solved",)   #: summary columns plotted, a panel each: solved (with CIs) or a number
     kind: str | None = None            #: the trial kind (``.kinds``) its tasks run; None: a plain trial
@@ -56,15 +61,18 @@ class Experiment:
 
 def _spec(world: str, seed: int, strategy: str = "lbe", p: float | None = 0.99, n: int = 100,
           features: float | None = None, omega: float = 2.0, stop: str = "cover:20000",
-          recover: bool = False, manager: str = "hma", manager_options: dict[str, Any] | None = None) -> TrialSpec:
+          recover: bool = False, manager: str = "hma", manager_options: dict[str, Any] | None = None,
+          reading: tuple[str, str] = ("trace", "std")) -> TrialSpec:
+    """One trial; with ``features`` (sigma) the manager ranks with theta under
+    ``reading`` = (dispersion norm, what sigma is), both written into the spec."""
     s_opts = {"p": p} if strategy == "lbe" and p is not None else {}
     m_opts: dict[str, Any] = {"n": n, "recover": True} if recover else {"n": n}
     if manager_options is not None:
         m_opts = dict(manager_options)
     feats = None
     if features is not None:
-        m_opts.update(use_features=True, omega=omega)
-        feats = {"sigma": features, "m": 4}
+        m_opts.update(use_features=True, omega=omega, dispersion=reading[0])
+        feats = {"sigma": features, "m": 4, "sigma_is": reading[1]}
     return TrialSpec(world=world, strategy=strategy, strategy_options=s_opts, manager=manager, manager_options=m_opts,
                      stop=stop, features=feats, seed=seed)
 
@@ -154,30 +162,50 @@ def fig16(quick: bool) -> Grid:
     return rows
 
 
+#: The readings of the feature metric the paper leaves open, as (dispersion norm, what sigma is): every
+#: feature experiment runs each, labelled ``reading`` = "norm/sigma_is"; the defaults come first.
+READINGS = tuple((norm, sigma_is) for sigma_is in ("std", "variance") for norm in ("trace", "spectral", "frobenius"))
+
+
+def _reading(r: tuple[str, str]) -> str:
+    return f"{r[0]}/{r[1]}"
+
+
 def fig17(quick: bool) -> Grid:
-    k = 10 if quick else 100
+    k = 3 if quick else 100
     s = "paper-10-1.6"
-    rows: Grid = [({"panel": "a: N=8, omega=2", "sigma": sigma},
-                   _spec(w, trial_seed(17, s, i, r), p=0.9, n=8, features=sigma, omega=2.0))
+    rows: Grid = [({"panel": "a: N=8, omega=2", "reading": _reading(rd), "sigma": sigma},
+                   _spec(w, trial_seed(17, s, i, r), p=0.9, n=8, features=sigma, omega=2.0, reading=rd))
+                  for rd in READINGS
                   for sigma in ((1.0, 8.0, 64.0) if quick else (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0))
                   for w, i, r in _worlds(s, k)]
-    rows += [({"panel": "b: N=20, sigma=8", "omega": om},
-              _spec(w, trial_seed(170, s, i, r), p=0.9, n=20, features=8.0, omega=om))
+    rows += [({"panel": "b: N=20, sigma=8", "reading": _reading(rd), "omega": om},
+              _spec(w, trial_seed(170, s, i, r), p=0.9, n=20, features=8.0, omega=om, reading=rd))
+             for rd in READINGS
              for om in ((1.5, 3.0) if quick else (1.0, 1.5, 2.0, 3.0, 5.0, 10.0))
              for w, i, r in _worlds(s, k)]
     return rows
 
 
 def table4(quick: bool) -> Grid:
-    k = 3 if quick else 10
-    return [({"sigma": sigma}, _spec(w, trial_seed(4, "paper-30-1.6", i, r), features=sigma))
-            for sigma in (4.0, 8.0, 16.0) for w, i, r in _worlds("paper-30-1.6", k)]
+    k = 2 if quick else 10
+    return [({"reading": _reading(rd), "sigma": sigma},
+             _spec(w, trial_seed(4, "paper-30-1.6", i, r), features=sigma, reading=rd))
+            for rd in READINGS for sigma in (4.0, 8.0, 16.0) for w, i, r in _worlds("paper-30-1.6", k)]
+
+
+#: Fig. 14's feature run is repeated over this many walks (seeds) of the same world per reading:
+#: one walk would decide a reading by a coin flip
+FIG14_WALKS = 30
 
 
 def fig14(quick: bool) -> Grid:
-    world = "ci-tiny:6" if quick else "paper-50-1.2:0"
-    return [({"run": "N=1000, no features"}, _spec(world, 14, n=1000)),
-            ({"run": "N=8, sigma=4"}, _spec(world, 14, n=8, features=4.0))]
+    world, walks = ("ci-tiny:6", 2) if quick else ("paper-50-1.2:0", FIG14_WALKS)
+    suite = world.split(":")[0]
+    return [({"run": "N=1000, no features"}, _spec(world, 14, n=1000))] + [
+        ({"run": "N=8, sigma=4", "reading": _reading(rd)},
+         _spec(world, trial_seed(14, suite, 0, r), n=8, features=4.0, reading=rd))
+        for rd in READINGS for r in range(walks)]
 
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
@@ -229,14 +257,16 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
                "strategy", "suite", y=("median_cover",)),
     Experiment("fig17", "Fig. 17 — features: sigma and omega sweeps (10 nodes, ratio 1.6, LBE p = 0.9)",
                "(a) N = 8, omega = 2: low sigma performs badly, informative features help markedly; (b) N = 20, "
-               "sigma = 8: omega must exceed 1; large omega costs more computation.", ("panel", "sigma", "omega"),
-               fig17),
+               "sigma = 8: omega must exceed 1; large omega costs more computation.",
+               ("panel", "reading", "sigma", "omega"), fig17, ("sigma", "omega"), "reading"),
     Experiment("table4", "Table IV — 30-node graphs, ratio 1.6, with features (N = 100)",
-               "Solved 0.2 / 0.5 / 1.0 of 10 at sigma 4 / 8 / 16; none without features; took 29 h.", ("sigma",),
-               table4, "sigma", paper_values=(((4.0,), "0.2"), ((8.0,), "0.5"), ((16.0,), "1.0"))),
+               "Solved 0.2 / 0.5 / 1.0 of 10 at sigma 4 / 8 / 16; none without features; took 29 h.",
+               ("reading", "sigma"), table4, "sigma", "reading",
+               paper_values=tuple(((_reading(rd), sigma), text) for rd in READINGS
+                                  for sigma, text in ((4.0, "0.2"), (8.0, "0.5"), (16.0, "1.0")))),
     Experiment("fig14", "Fig. 14 — a 50-node graph (ratio 1.2, LBE p = 0.99)",
                "Solved with N = 1000, edge coverage at step 3918, in under an hour (MATLAB); with features "
-               "(sigma = 4) N = 8 suffices.", ("run",), fig14),
+               "(sigma = 4) N = 8 suffices.", ("run", "reading"), fig14),
 ]}
 
 

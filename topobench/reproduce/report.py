@@ -92,7 +92,8 @@ def _cell(v: Any, col: str = "") -> str:
 
 
 def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
-    """A panel per ``exp.y`` against ``exp.x``, one line per ``exp.series``: the solved
+    """A panel per ``exp.y`` and per x label (``exp.x``, one or several: each panel
+    plots the rows that carry its label), one line per ``exp.series``: the solved
     fraction with its CI bars, or a number on a log scale; None without matplotlib."""
     if exp.x is None:
         return None
@@ -103,15 +104,18 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, axes = plt.subplots(1, len(exp.y), figsize=(6 * len(exp.y), 3.6), squeeze=False)
-    lines: dict[Any, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        lines[r.get(exp.series) if exp.series else ""].append(r)
-    xs_all = sorted({r[exp.x] for r in rows}, key=lambda v: (isinstance(v, str), v))
-    for ax, y in zip(axes[0], exp.y):
+    x_keys = (exp.x,) if isinstance(exp.x, str) else exp.x
+    panels = [(xk, y) for xk in x_keys for y in exp.y]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.6), squeeze=False)
+    for ax, (xk, y) in zip(axes[0], panels):
+        lines: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        for r in rows:
+            if r.get(xk) is not None:
+                lines[r.get(exp.series) if exp.series else ""].append(r)
+        xs_all = sorted({r[xk] for rs in lines.values() for r in rs}, key=lambda v: (isinstance(v, str), v))
         for name, rs in sorted(lines.items(), key=lambda kv: str(kv[0])):
-            rs = sorted(rs, key=lambda r: xs_all.index(r[exp.x]))
-            xs = [xs_all.index(r[exp.x]) for r in rs]
+            rs = sorted(rs, key=lambda r: xs_all.index(r[xk]))
+            xs = [xs_all.index(r[xk]) for r in rs]
             if y == "solved":
                 err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
                 ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
@@ -119,7 +123,7 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
                 ax.plot(xs, [r[y] if r.get(y) is not None else float("nan") for r in rs], marker="o",
                         label=str(name))
         ax.set_xticks(range(len(xs_all)), [str(x) for x in xs_all], rotation=30)
-        ax.set_xlabel(exp.x)
+        ax.set_xlabel(xk)
         if y == "solved":
             ax.set_ylabel("fraction solved")
             ax.set_ylim(-0.02, 1.02)
@@ -128,7 +132,7 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
             ax.set_yscale("log")
         if exp.series:
             ax.legend(fontsize=7)
-        ax.set_title(exp.name)
+        ax.set_title(exp.name if len(x_keys) == 1 else f"{exp.name}: {xk}")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
