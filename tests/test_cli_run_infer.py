@@ -101,6 +101,7 @@ def test_bad_logs_are_one_line_errors(cli, tmp_path, content, words):
     (["run", "--world", "nowhere.json"], "no such file"),
     (["run", "--world", "paper-10-1.6:0", "--features", "sigma=-1"], "sigma >= 0"),
     (["run", "--world", "paper-10-1.6:0", "--features", "sigma=4,sigma_is=range"], "sigma_is must be std"),
+    (["run", "--world", "paper-10-1.6:0", "--manager-option", "dispersion=l1"], "bad value 'l1' for option 'dispersion'"),
     (["run", "--world", "paper-10-1.6:0", "--features", "sigma=4,spread=1"], "sigma_is=std|variance"),
     (["infer", "missing.json"], "cannot read"),
 ])

@@ -22,9 +22,23 @@ def test_quick_reproduction_writes_every_section_beside_the_papers_numbers(tmp_p
                     env={"TOPOBENCH_PLUGINS": ""})
     n = len(tasks_of(EXPERIMENTS["fig14"], True))
     assert f"{n} trials, {n} already done, running 0" in again.out
+    assert report.read_text().count("\n## ") == len(EXPERIMENTS)  # the other sections are kept
     for reading in ("trace/std", "spectral/variance", "frobenius/std"):   # a row per reading of the metric
         assert f"| a: N=8, omega=2 | {reading} | 8 |" in text and f"| {reading} | 16 | 1.0 |" in text
     assert (tmp_path / "lb" / "paper-reproduction" / "fig17.png").exists() or "![fig17]" not in text
+
+
+def test_a_report_keeps_the_sections_of_experiments_not_run_again(tmp_path):
+    from topobench.reproduce.report import write_report
+
+    path = tmp_path / "r.md"
+    names = list(EXPERIMENTS)
+    write_report({n: f"## {EXPERIMENTS[n].title}\n\nold {n}\n" for n in names[:3]}, path)
+    write_report({names[1]: f"## {EXPERIMENTS[names[1]].title}\n\nnew\n",
+                  names[5]: f"## {EXPERIMENTS[names[5]].title}\n\nnew 5\n"}, path)
+    body = path.read_text().split("\n## ")[1:]
+    assert [b.split("\n")[0] for b in body] == [EXPERIMENTS[n].title for n in (names[0], names[1], names[2], names[5])]
+    assert [b.split("\n")[2] for b in body] == [f"old {names[0]}", "new", f"old {names[2]}", "new 5"]
 
 
 def test_unknown_experiment_is_a_one_line_error(tmp_path):

@@ -9,6 +9,7 @@ from typing import Any
 
 from rich.console import Console
 
+from .. import __version__
 from ..harness.compete import run_with_progress
 from ..harness.isolation import Limits
 from ..harness.store import ResultsStore
@@ -205,7 +206,7 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
     rows = [{**r, "paper": exp.paper_value(r)} for r in rows]
     cols = [c for c in cols if any(r.get(c) is not None for r in rows)]
     lines = [f"## {exp.title}", "", f"*Run:* {'quick (reduced trial counts)' if quick else 'full (the paper’s counts)'}, "
-             f"{sum(r['trials'] for r in rows)} trials.", "", f"*Paper:* {exp.paper}", "",
+             f"{sum(r['trials'] for r in rows)} trials, topobench {__version__}.", "", f"*Paper:* {exp.paper}", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     def order(r: dict[str, Any]) -> tuple:
         return tuple((0, v, "") if isinstance(v, (int, float)) else (1, 0, str(v)) for v in
@@ -222,14 +223,28 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
     return "\n".join(lines) + "\n"
 
 
-def write_report(sections: list[str], path: Path) -> Path:
+def existing_sections(path: Path) -> dict[str, str]:
+    """The sections of a report written before, by experiment name (matched on their
+    titles); empty when there is none."""
+    if not path.exists():
+        return {}
+    by_title = {"## " + part.split("\n", 1)[0]: "## " + part for part in path.read_text().split("\n## ")[1:]}
+    return {e.name: by_title[f"## {e.title}"] for e in EXPERIMENTS.values() if f"## {e.title}" in by_title}
+
+
+def write_report(sections: dict[str, str], path: Path) -> Path:
+    """Write the report: the sections just made, and for the experiments not run this
+    time the sections of the report already at ``path`` (so ``reproduce fig17`` rewrites
+    Fig. 17 and keeps the rest), in the experiments' order."""
     env = environment()
     head = ["# The paper's experiments, reproduced", "",
             f"Generated {env['date']} by topobench {env['topobench']} (Python {env['python']}, numpy {env['numpy']}, "
-            f"{env['platform']}, {env['cpus']} CPUs) with `topobench reproduce`.  Solved = the true map retained at "
-            "the end (anchored, rotation-preserving match); intervals are 95% bootstrap CIs.", ""]
+            f"{env['platform']}, {env['cpus']} CPUs) with `topobench reproduce`; each section's *Run* line names the "
+            "version its trials ran under (running some experiments rewrites only their sections).  Solved = the "
+            "true map retained at the end (anchored, rotation-preserving match); intervals are 95% bootstrap CIs.", ""]
+    merged = {**existing_sections(path), **sections}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(head) + "\n" + "\n".join(sections))
+    path.write_text("\n".join(head) + "\n" + "\n".join(merged[n] for n in EXPERIMENTS if n in merged))
     return path
 
 
@@ -240,12 +255,12 @@ def reproduce(names: list[str], quick: bool, out: Path, results_dir: Path, conso
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise OptionError(f"unknown experiment {unknown[0]!r}; known: {', '.join(EXPERIMENTS)}")
-    sections = []
+    sections = {}
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]
         records = run_experiment(exp, quick, results_dir, console, executor, workers)
         rows = summarise(exp, records)
         image = plot(exp, rows, out.parent / "paper-reproduction" / f"{exp.name}.png")
-        sections.append(section(exp, quick, rows, image, out.parent))
+        sections[name] = section(exp, quick, rows, image, out.parent)
     return write_report(sections, out)
 
