@@ -13,8 +13,9 @@ The paper does not say which norm.  Three are offered (the manager option
 * ``trace`` (default) — the sum of the variances.  The paper's reason for the
   singleton value, "a fair weighting for nodes visited only once", holds for
   it: a well-sampled true vertex with unit noise has trace ``M``, the same as
-  a singleton.  With it (and sigma a standard deviation) Table IV, Fig. 17
-  and Fig. 14 come out as the paper's.
+  a singleton.  It is also the only norm under which the reproduction of
+  Table IV and Fig. 14 (``topobench reproduce table4 fig14``, with sigma a
+  standard deviation) matches the paper's numbers.
 * ``spectral`` — the largest eigenvalue (the 2-norm of a covariance); 1 for a
   well-sampled true vertex, so a singleton weighs ``M`` times more.
 * ``frobenius`` — the root of the sum of squared entries; ``sqrt(M)`` for a
