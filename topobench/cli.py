@@ -43,14 +43,15 @@ def _emit_json(doc: Any) -> None:
 
 
 def _features(text: str | None) -> dict[str, Any] | None:
+    """``--features sigma=S[,m=M][,sigma_is=std|variance]`` as FeatureSettings fields."""
     if text is None:
         return None
     from .options import parse_kv
 
     kv = parse_kv([x for x in text.split(",") if x])
-    bad = sorted(set(kv) - {"sigma", "m"})
+    bad = sorted(set(kv) - {"sigma", "m", "sigma_is"})
     if bad or "sigma" not in kv:
-        raise OptionError(f"--features {text!r}: use sigma=S[,m=M]")
+        raise OptionError(f"--features {text!r}: use sigma=S[,m=M][,sigma_is=std|variance]")
     from pydantic import ValidationError
 
     from .jsonio import first_error
@@ -59,7 +60,7 @@ def _features(text: str | None) -> dict[str, Any] | None:
     try:
         return FeatureSettings(**kv).model_dump()  # type: ignore[arg-type]
     except ValidationError as exc:
-        raise OptionError(f"--features {text!r}: {first_error(exc)} (use sigma=S[,m=M])") from None
+        raise OptionError(f"--features {text!r}: {first_error(exc)} (use sigma=S[,m=M][,sigma_is=std|variance])") from None
 
 
 @app.callback(invoke_without_command=True)
@@ -98,7 +99,9 @@ def run(
     manager: str = typer.Option("hma", "--manager", help="manager name"),
     manager_option: list[str] = typer.Option([], "--manager-option", help="K=V, repeatable"),
     stop: str = typer.Option("cover", "--stop", help="cover[:CAP] (default cap 20000), steps:T or halt[:CAP]"),
-    features: Optional[str] = typer.Option(None, "--features", help="sigma=S[,m=M]: noisy feature vectors (off by default)"),
+    features: Optional[str] = typer.Option(
+        None, "--features", help="sigma=S[,m=M][,sigma_is=std|variance]: noisy feature vectors (off by default); "
+        "sigma is the standard deviation of the vertices' feature means unless sigma_is=variance"),
     seed: int = typer.Option(0, "--seed", min=0, max=2**64 - 1, help="the trial's seed"),
     save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
     record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),

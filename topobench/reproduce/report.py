@@ -9,6 +9,7 @@ from typing import Any
 
 from rich.console import Console
 
+from .. import __version__
 from ..harness.compete import run_with_progress
 from ..harness.isolation import Limits
 from ..harness.store import ResultsStore
@@ -94,7 +95,8 @@ def _cell(v: Any, col: str = "") -> str:
 
 
 def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
-    """A panel per ``exp.y`` against ``exp.x``, one line per ``exp.series``: the solved
+    """A panel per ``exp.y`` and per x label (``exp.x``, one or several: each panel
+    plots the rows that carry its label), one line per ``exp.series``: the solved
     fraction with its CI bars, or a number on a log scale; None without matplotlib."""
     if exp.x is None:
         return None
@@ -105,15 +107,18 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, axes = plt.subplots(1, len(exp.y), figsize=(6 * len(exp.y), 3.6), squeeze=False)
-    lines: dict[Any, list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        lines[r.get(exp.series) if exp.series else ""].append(r)
-    xs_all = sorted({r[exp.x] for r in rows}, key=lambda v: (isinstance(v, str), v))
-    for ax, y in zip(axes[0], exp.y):
+    x_keys = (exp.x,) if isinstance(exp.x, str) else exp.x
+    panels = [(xk, y) for xk in x_keys for y in exp.y]
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 3.6), squeeze=False)
+    for ax, (xk, y) in zip(axes[0], panels):
+        lines: dict[Any, list[dict[str, Any]]] = defaultdict(list)
+        for r in rows:
+            if r.get(xk) is not None:
+                lines[r.get(exp.series) if exp.series else ""].append(r)
+        xs_all = sorted({r[xk] for rs in lines.values() for r in rs}, key=lambda v: (isinstance(v, str), v))
         for name, rs in sorted(lines.items(), key=lambda kv: str(kv[0])):
-            rs = sorted(rs, key=lambda r: xs_all.index(r[exp.x]))
-            xs = [xs_all.index(r[exp.x]) for r in rs]
+            rs = sorted(rs, key=lambda r: xs_all.index(r[xk]))
+            xs = [xs_all.index(r[xk]) for r in rs]
             if y == "solved":
                 err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
                 ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
@@ -121,7 +126,7 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
                 ax.plot(xs, [r[y] if r.get(y) is not None else float("nan") for r in rs], marker="o",
                         label=str(name))
         ax.set_xticks(range(len(xs_all)), [str(x) for x in xs_all], rotation=30)
-        ax.set_xlabel(exp.x)
+        ax.set_xlabel(xk)
         if y == "solved":
             ax.set_ylabel("fraction solved")
             ax.set_ylim(-0.02, 1.02)
@@ -130,7 +135,7 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
             ax.set_yscale("log")
         if exp.series:
             ax.legend(fontsize=7)
-        ax.set_title(exp.name)
+        ax.set_title(exp.name if len(x_keys) == 1 else f"{exp.name}: {xk}")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
@@ -203,7 +208,7 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
     rows = [{**r, "paper": exp.paper_value(r)} for r in rows]
     cols = [c for c in cols if any(r.get(c) is not None for r in rows)]
     lines = [f"## {exp.title}", "", f"*Run:* {'quick (reduced trial counts)' if quick else 'full (the paper’s counts)'}, "
-             f"{sum(r['trials'] for r in rows)} trials.", "", f"*Paper:* {exp.paper}", "",
+             f"{sum(r['trials'] for r in rows)} trials, topobench {__version__}.", "", f"*Paper:* {exp.paper}", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     def order(r: dict[str, Any]) -> tuple:
         return tuple((0, v, "") if isinstance(v, (int, float)) else (1, 0, str(v)) for v in
@@ -220,14 +225,28 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
     return "\n".join(lines) + "\n"
 
 
-def write_report(sections: list[str], path: Path) -> Path:
+def existing_sections(path: Path) -> dict[str, str]:
+    """The sections of a report written before, by experiment name (matched on their
+    titles); empty when there is none."""
+    if not path.exists():
+        return {}
+    by_title = {"## " + part.split("\n", 1)[0]: "## " + part for part in path.read_text().split("\n## ")[1:]}
+    return {e.name: by_title[f"## {e.title}"] for e in EXPERIMENTS.values() if f"## {e.title}" in by_title}
+
+
+def write_report(sections: dict[str, str], path: Path) -> Path:
+    """Write the report: the sections just made, and for the experiments not run this
+    time the sections of the report already at ``path`` (so ``reproduce fig17`` rewrites
+    Fig. 17 and keeps the rest), in the experiments' order."""
     env = environment()
     head = ["# The paper's experiments, reproduced", "",
             f"Generated {env['date']} by topobench {env['topobench']} (Python {env['python']}, numpy {env['numpy']}, "
-            f"{env['platform']}, {env['cpus']} CPUs) with `topobench reproduce`.  Solved = the true map retained at "
-            "the end (anchored, rotation-preserving match); intervals are 95% bootstrap CIs.", ""]
+            f"{env['platform']}, {env['cpus']} CPUs) with `topobench reproduce`; each section's *Run* line names the "
+            "version its trials ran under (running some experiments rewrites only their sections).  Solved = the "
+            "true map retained at the end (anchored, rotation-preserving match); intervals are 95% bootstrap CIs.", ""]
+    merged = {**existing_sections(path), **sections}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(head) + "\n" + "\n".join(sections))
+    path.write_text("\n".join(head) + "\n" + "\n".join(merged[n] for n in EXPERIMENTS if n in merged))
     return path
 
 
@@ -260,12 +279,12 @@ def reproduce(names: list[str], quick: bool, out: Path | None, results_dir: Path
     check_output_dir(results_dir, "--results")  # before hours of trials, not after
     check_output_file(out, "--out")
     check_output_dir(out.parent / out.stem, "--out (its figures folder)")
-    sections = []
+    sections = {}
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]
         records = run_experiment(exp, quick, results_dir, console, executor, workers)
         rows = summarise(exp, records)
         image = plot(exp, rows, out.parent / out.stem / f"{exp.name}.png")
-        sections.append(section(exp, quick, rows, image, out.parent))
+        sections[name] = section(exp, quick, rows, image, out.parent)
     return write_report(sections, out)
 
