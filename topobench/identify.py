@@ -1,0 +1,426 @@
+"""Identifiability of a world, and whether a map predicts every observation.
+
+The robot sees only degrees, so what a map *is* to it is the automaton it
+walks.  Its states are ``(vertex, reference port)``; two inputs act on them,
+*next port* ``N: (v, q) -> (v, q + 1 mod deg v)`` and *cross* ``X: (v, q) ->
+target[v][q]``; the output of a state is the degree of its vertex.  Action
+``r`` is ``N^r`` then ``X``, and a trailing ``N^k`` never changes the vertex,
+so two states give the same observations under every action sequence exactly
+when they give the same outputs under every word over ``{N, X}``.  Both inputs
+are permutations (``N^deg = 1``, ``X`` an involution), so every state of a
+connected map is reachable from every other.
+
+**Minimisation** (:func:`minimise`).  Moore's partition refinement: start
+from the partition by degree and split classes by the classes of their ``N``-
+and ``X``-successors until nothing splits.  The fixpoint is the coarsest
+partition stable under both inputs, i.e. observational equivalence, and the
+classes with the induced ``N``, ``X`` and degree form the minimal automaton
+``M`` of the world.  ``N`` and ``X`` stay permutations on classes.
+
+**Which maps look like the world.**  A rotation-system map ``G`` is
+observationally equivalent to the world from the anchored start (and then
+from every pair of states the same walk leads to) exactly when its states map
+onto ``M`` by a map ``phi`` that preserves degree and commutes with ``N`` and
+``X`` (``G``'s minimal automaton is ``M``; its anchor can be any state whose
+class is the world anchor's, after relabelling that vertex's ports).  Read
+``M`` as a map: its ``N``-orbits play vertices.  An orbit ``O`` of ``k``
+classes whose degree is ``d`` has ``k | d``; a vertex of ``G`` over ``O`` has
+its ``d`` ports labelled ``N^i c`` (``i = 0..d-1``), so every class of ``O``
+labels ``a_O = d / k`` of its ports, and a port labelled ``c`` must be joined
+to one labelled ``X c``.  With ``n_O`` vertices over ``O`` every class of
+``O`` labels ``n_O a_O`` ports; joining needs equal counts on both sides of
+every ``X``-pair and, since a port is never joined to itself, an even count
+for a class with ``X c = c``.  ``M`` is connected, so ``T = n_O a_O`` is one
+number for all orbits: ``T`` is a multiple of ``lcm(a_O)``, and of 2 when some
+class is its own ``X``-image.  Conversely any joining of the labelled ports
+that respects these counts is such a ``G``.  Every component of such a ``G``
+maps onto all of ``M``, so is itself a smaller such ``G``: at the smallest
+feasible ``T`` every solution is connected.
+
+* **Multigraph hypotheses** (the engine's ``multigraph`` option: self-loops
+  between two distinct ports of a vertex and parallel edges are allowed, as in
+  :func:`topobench.mapping.reference.children`): any joining is allowed, so
+  the smallest ``G`` has ``sum_O T_min / a_O`` vertices with ``T_min`` the
+  least feasible ``T`` — a closed form, built by joining labelled ports in
+  order (:func:`minimal_model`).
+* **Simple hypotheses**: the joining must have no loop and no two edges
+  between the same two vertices, and the smallest feasible ``T`` may be
+  larger (a cycle's ``M`` is one class: a single vertex with a loop as a
+  multigraph, C3 as a simple graph).  For each ``T = j T_min`` in turn we
+  decide whether a simple joining exists, as a 0/1 feasibility problem solved
+  exactly by branch and bound (``scipy.optimize.milp``, HiGHS): one variable
+  per (``X``-pair of classes, ordered pair of distinct vertices over their
+  orbits), each vertex's label counts as equalities, and at most one edge per
+  vertex pair.  The first feasible ``T`` gives the smallest simple model; a
+  simple world is itself a solution (at its own ``T``), so for simple worlds
+  the search stops below the world's size.  For a world that is not simple
+  the search is bounded by a cyclic-shift lift of the multigraph model
+  (``2 * max degree + 1`` copies always make it simple).
+
+A world is **identifiable** in a hypothesis class when it belongs to the class
+and no smaller map of the class is equivalent to it: otherwise the truth can
+be held but a smaller map that predicts the same observations always outranks
+it (fewer vertices first).  Identifiable worlds can still have other
+equivalent maps of the same size that differ from the truth (K4's toroidal
+rotation system looks exactly like its planar one): the truth and such a map
+tie, and either predicts every observation.  A world is *rigid* when its
+automaton is already minimal (one class per state): then the world is the
+only equivalent map of its size.
+
+Degrees only: feature vectors are not part of this automaton (with distinct
+feature means a smaller model merges vertices that θ tells apart).
+
+**Predictive correctness** (:func:`top_equivalent`).  The top-ranked map
+predicts every observation the world can produce when it is closed and its
+position is equivalent to the robot's true ``(vertex, reference port)``:
+decided by walking the product of the two automata from that pair of states
+(every reachable pair must show equal degrees).  Since actions are
+invertible, this is the same as equivalence from the anchored start.  It
+judges any closed map, loops and parallel edges included: a map that predicts
+everything is correct whatever class it came from.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from pydantic import TypeAdapter, ValidationError
+
+from .worlds.world import World
+
+Port = tuple[int, int]
+Target = Sequence[Sequence[Port]]
+
+
+@dataclass(frozen=True)
+class PortGraph:
+    """A rotation system as port pairings: ``target[v][p] = (w, q)``, plus an
+    anchor state ``(vertex, port)``.  Loops and parallel edges are allowed."""
+
+    degrees: tuple[int, ...]
+    target: tuple[tuple[Port, ...], ...]
+    anchor: Port = (0, 0)
+
+    @property
+    def n(self) -> int:
+        return len(self.degrees)
+
+    @property
+    def simple(self) -> bool:
+        for v, ports in enumerate(self.target):
+            nbrs = [w for w, _ in ports]
+            if v in nbrs or len(set(nbrs)) != len(nbrs):
+                return False
+        return True
+
+    @classmethod
+    def of_world(cls, world: World, anchor: Port = (0, 0)) -> "PortGraph":
+        return cls(tuple(world.degrees), tuple(tuple(t) for t in world.target), anchor)
+
+
+@dataclass(frozen=True)
+class Quotient:
+    """The minimal automaton: ``cls[v][q]`` is the class of state ``(v, q)``;
+    ``nxt``, ``cross`` and ``degree`` are N, X and the output on classes."""
+
+    cls: tuple[tuple[int, ...], ...]
+    nxt: tuple[int, ...]
+    cross: tuple[int, ...]
+    degree: tuple[int, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.degree)
+
+    def orbits(self) -> list[list[int]]:
+        """The N-orbits (the quotient's "vertices"), each in N order from its smallest class."""
+        seen: set[int] = set()
+        out = []
+        for c in range(self.size):
+            if c in seen:
+                continue
+            orbit = [c]
+            seen.add(c)
+            while self.nxt[orbit[-1]] != c:
+                orbit.append(self.nxt[orbit[-1]])
+                seen.add(orbit[-1])
+            out.append(orbit)
+        return out
+
+
+def minimise(g: PortGraph) -> Quotient:
+    """Moore partition refinement of ``g``'s automaton (see the module docstring)."""
+    states = [(v, q) for v, d in enumerate(g.degrees) for q in range(d)]
+    label = {s: g.degrees[s[0]] for s in states}
+    count = len(set(label.values()))
+    while True:
+        sig = {(v, q): (label[(v, q)], label[(v, (q + 1) % g.degrees[v])], label[g.target[v][q]])
+               for v, q in states}
+        ids: dict[tuple[int, int, int], int] = {}
+        new = {s: ids.setdefault(sig[s], len(ids)) for s in states}
+        label = new
+        if len(ids) == count:
+            break
+        count = len(ids)
+    cls = tuple(tuple(label[(v, q)] for q in range(d)) for v, d in enumerate(g.degrees))
+    nxt = [0] * count
+    cross = [0] * count
+    degree = [0] * count
+    for v, q in states:
+        c = label[(v, q)]
+        nxt[c] = label[(v, (q + 1) % g.degrees[v])]
+        cross[c] = label[g.target[v][q]]
+        degree[c] = g.degrees[v]
+    return Quotient(cls, tuple(nxt), tuple(cross), tuple(degree))
+
+
+def equivalent(a: PortGraph, b: PortGraph) -> bool:
+    """Whether ``a`` from its anchor and ``b`` from its anchor give the same
+    degrees under every action sequence: the product automaton's reachable
+    pairs all show equal degrees."""
+    start = (a.anchor, b.anchor)
+    seen = {start}
+    queue = deque([start])
+    while queue:
+        (v, q), (w, s) = queue.popleft()
+        d = a.degrees[v]
+        if b.degrees[w] != d:
+            return False
+        for pair in (((v, (q + 1) % d), (w, (s + 1) % d)), (a.target[v][q], b.target[w][s])):
+            if pair not in seen:
+                seen.add(pair)
+                queue.append(pair)
+    return True
+
+
+# -- the smallest equivalent map -------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Layout:
+    """Vertices over the orbits for one ``T``: ``over[u]`` is vertex ``u``'s orbit
+    index, ``copies[o]`` the vertices over orbit ``o``."""
+
+    orbits: list[list[int]]
+    over: list[int]
+    copies: list[list[int]]
+
+    def vertices_of(self, c: int) -> list[int]:
+        """The vertices with ports labelled by class ``c``."""
+        return next(self.copies[i] for i, o in enumerate(self.orbits) if c in o)
+
+
+def _wrap(q: Quotient, orbit: list[int]) -> int:
+    return q.degree[orbit[0]] // len(orbit)
+
+
+def _t_min(q: Quotient) -> int:
+    t = math.lcm(*(_wrap(q, o) for o in q.orbits()))
+    if any(q.cross[c] == c for c in range(q.size)):
+        t = math.lcm(t, 2)
+    return t
+
+
+def _layout(q: Quotient, t: int) -> _Layout:
+    orbits = q.orbits()
+    over: list[int] = []
+    copies: list[list[int]] = []
+    for i, o in enumerate(orbits):
+        copies.append(list(range(len(over), len(over) + t // _wrap(q, o))))
+        over.extend([i] * (t // _wrap(q, o)))
+    return _Layout(orbits, over, copies)
+
+
+def _size(q: Quotient, t: int) -> int:
+    return sum(t // _wrap(q, o) for o in q.orbits())
+
+
+def _x_pairs(q: Quotient) -> list[tuple[int, int]]:
+    """Each ``{c, X c}`` once, as ``(c, X c)`` with ``c <= X c``."""
+    return [(c, q.cross[c]) for c in range(q.size) if c <= q.cross[c]]
+
+
+def _assemble(q: Quotient, lay: _Layout, edges: list[tuple[int, int, int, int]], anchor_class: int) -> PortGraph:
+    """The port graph whose vertex ``u`` over orbit ``O`` labels port ``i`` with
+    ``O[i mod k]`` and whose ``edges`` ``(c, u, c', v)`` join a free ``c``-port of
+    ``u`` to a free ``c'``-port of ``v``; anchored at a port labelled ``anchor_class``."""
+    degrees = tuple(q.degree[lay.orbits[o][0]] for o in lay.over)
+    free: dict[tuple[int, int], deque[int]] = {}
+    for u, o in enumerate(lay.over):
+        orbit = lay.orbits[o]
+        for i in range(degrees[u]):
+            free.setdefault((u, orbit[i % len(orbit)]), deque()).append(i)
+    target: list[list[Port]] = [[(-1, -1)] * d for d in degrees]
+    for c, u, c2, v in edges:
+        p, s = free[(u, c)].popleft(), free[(v, c2)].popleft()
+        target[u][p], target[v][s] = (v, s), (u, p)
+    assert all(not f for f in free.values()), "every labelled port is joined"
+    u = next(x for x in range(len(degrees)) if anchor_class in lay.orbits[lay.over[x]])
+    return PortGraph(degrees, tuple(tuple(t) for t in target), (u, lay.orbits[lay.over[u]].index(anchor_class)))
+
+
+def _multigraph_model(q: Quotient, t: int, anchor_class: int) -> PortGraph:
+    """Join labelled ports in order (any joining respects the counts)."""
+    lay = _layout(q, t)
+    stubs: dict[int, list[int]] = {c: [] for c in range(q.size)}
+    for u, o in enumerate(lay.over):
+        orbit = lay.orbits[o]
+        for i in range(q.degree[orbit[0]]):
+            stubs[orbit[i % len(orbit)]].append(u)
+    edges = []
+    for c, c2 in _x_pairs(q):
+        if c == c2:
+            edges += [(c, stubs[c][i], c, stubs[c][i + 1]) for i in range(0, len(stubs[c]), 2)]
+        else:
+            edges += [(c, u, c2, v) for u, v in zip(stubs[c], stubs[c2], strict=True)]
+    return _assemble(q, lay, edges, anchor_class)
+
+
+def _simple_model(q: Quotient, t: int, anchor_class: int) -> PortGraph | None:
+    """A simple joining at ``T = t``, or None when none exists (exact 0/1 feasibility)."""
+    import numpy as np
+    from scipy.optimize import Bounds, LinearConstraint, milp
+    from scipy.sparse import coo_matrix
+
+    lay = _layout(q, t)
+    wrap = {c: _wrap(q, o) for o in lay.orbits for c in o}
+    var: list[tuple[int, int, int, int]] = []  # (c, u, c', v): a c-port of u joined to a c'-port of v
+    rows: dict[tuple[Any, ...], int] = {}     # constraint key -> row
+    lb: list[float] = []
+    ub: list[float] = []
+    entries: list[tuple[int, int]] = []
+
+    def row(key: tuple[Any, ...], lo: float, hi: float) -> int:
+        if key not in rows:
+            rows[key] = len(lb)
+            lb.append(lo)
+            ub.append(hi)
+        return rows[key]
+
+    for c, c2 in _x_pairs(q):
+        for u in lay.vertices_of(c):
+            for v in lay.vertices_of(c2):
+                if u == v or (c == c2 and u > v):
+                    continue
+                j = len(var)
+                var.append((c, u, c2, v))
+                entries.append((row(("ports", u, c), wrap[c], wrap[c]), j))
+                entries.append((row(("ports", v, c2), wrap[c2], wrap[c2]), j))
+                entries.append((row(("pair", min(u, v), max(u, v)), 0, 1), j))
+    # a vertex whose labelled ports have no possible partner leaves its row unmet
+    for u, o in enumerate(lay.over):
+        for c in lay.orbits[o]:
+            row(("ports", u, c), wrap[c], wrap[c])
+    if not var:
+        return None
+    r, cidx = zip(*entries, strict=True)
+    a = coo_matrix((np.ones(len(entries)), (r, cidx)), shape=(len(lb), len(var))).tocsr()
+    res = milp(np.zeros(len(var)), constraints=LinearConstraint(a, lb, ub),
+               integrality=np.ones(len(var)), bounds=Bounds(0, 1))
+    if res.status == 2:  # proven infeasible
+        return None
+    if res.status != 0:
+        raise RuntimeError(f"the simple-model search did not finish: {res.message}")
+    chosen = [var[j] for j in np.flatnonzero(np.round(res.x) == 1)]
+    return _assemble(q, lay, chosen, anchor_class)
+
+
+def minimal_model(g: PortGraph, simple: bool) -> PortGraph:
+    """The smallest map of the class equivalent to ``g`` from its anchor (one of
+    them, when several exist), anchored at a state equivalent to ``g``'s anchor."""
+    q = minimise(g)
+    anchor_class = q.cls[g.anchor[0]][g.anchor[1]]
+    t0 = _t_min(q)
+    if not simple:
+        return _multigraph_model(q, t0, anchor_class)
+    if g.simple:
+        limit = g.n - 1  # the world itself is a simple model of its own size
+    else:
+        limit = (2 * max(g.degrees) + 1) * _size(q, t0)
+    t = t0
+    while _size(q, t) <= limit:
+        model = _simple_model(q, t, anchor_class)
+        if model is not None:
+            return model
+        t += t0
+    if g.simple:
+        return g
+    raise AssertionError("a cyclic-shift lift of the multigraph model is simple")  # pragma: no cover
+
+
+# -- facts about a world -----------------------------------------------------------------------
+
+CLASSES = ("simple", "multigraph")
+
+
+def world_facts(world: World) -> dict[str, Any]:
+    """``identifiable`` and ``minimal_vertices`` per hypothesis class, plus the
+    sizes of the world's automaton and of its minimal one (see the module docstring)."""
+    return dict(_facts(world.rotation, world.multigraph))
+
+
+@lru_cache(maxsize=4096)
+def _facts(rotation: tuple[tuple[int, ...], ...], multigraph: bool) -> tuple[tuple[str, Any], ...]:
+    from .worlds.world import build_world
+
+    g = PortGraph.of_world(build_world("w", rotation, multigraph=multigraph))
+    q = minimise(g)
+    out: dict[str, Any] = {"vertices": g.n, "states": sum(g.degrees), "classes": q.size}
+    in_class = {"simple": g.simple, "multigraph": True}
+    for name in CLASSES:
+        m = minimal_model(g, simple=name == "simple")
+        out[name] = {"identifiable": in_class[name] and m.n == g.n, "minimal_vertices": m.n}
+    return tuple(out.items())
+
+
+# -- predictive correctness of a trial's top map ---------------------------------------------
+
+def hypothesis_graph(hyp: dict[str, Any]) -> PortGraph | None:
+    """A closed hypothesis (the managers' export format) as a port graph anchored at
+    its robot position; None when it is open or malformed."""
+    try:
+        if not hyp["closed"]:
+            return None
+        degrees = tuple(int(d) for d in hyp["degrees"])
+        target: list[list[Port | None]] = [[None] * d for d in degrees]
+        for v, p, w, s in hyp["edges"]:
+            if target[v][p] is not None or target[w][s] is not None or (v, p) == (w, s):
+                return None
+            target[v][p], target[w][s] = (w, s), (v, p)
+        pv, pr = hyp["position"]
+        if any(x is None for t in target for x in t) or not 0 <= pr < degrees[pv]:
+            return None
+        return PortGraph(degrees, tuple(tuple(t) for t in target), (int(pv), int(pr)))  # type: ignore[arg-type]
+    except (KeyError, IndexError, TypeError, ValueError):
+        return None
+
+
+def top_equivalent(world: World, ranked: Sequence[dict[str, Any]], true_pos: Port) -> bool:
+    """Whether the top-ranked map is closed and predicts every observation the
+    world can produce from the robot's true state ``true_pos``."""
+    if not ranked:
+        return False
+    model = hypothesis_graph(ranked[0])
+    return model is not None and equivalent(PortGraph.of_world(world, true_pos), model)
+
+
+def multigraph_option(manager_options: dict[str, Any]) -> bool:
+    """The manager's ``multigraph`` option as a bool (absent or unreadable: simple graphs)."""
+    try:
+        return TypeAdapter(bool).validate_python(manager_options.get("multigraph", False))
+    except ValidationError:
+        return False
+
+
+def predictive_scores(world: World, ranked: Sequence[dict[str, Any]] | None, true_pos: Port,
+                      multigraph: bool) -> tuple[bool | None, bool]:
+    """``(top_equivalent, identifiable)`` of a finished trial: ``ranked`` is the
+    manager's final ranking (None when the trial failed, and then
+    ``top_equivalent`` is None); ``identifiable`` is for the hypothesis class the
+    manager searched."""
+    facts = world_facts(world)["multigraph" if multigraph else "simple"]
+    return (None if ranked is None else top_equivalent(world, ranked, true_pos)), facts["identifiable"]
