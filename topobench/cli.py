@@ -71,6 +71,7 @@ def _root(version: bool = typer.Option(False, "--version", help="print the versi
 @app.command()
 def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """The registered world suites: version, worlds, vertex/edge counts and content hash."""
+    from .identify import source_identifiability
     from .reports import suites_table
 
     reg = _registry()
@@ -82,7 +83,8 @@ def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> 
         nv = [w.n for w in worlds]
         ne = [w.n_edges for w in worlds]
         rows.append({"name": name, "plugin": e.plugin, "version": s.version, "worlds": len(s),
-                     "vertices": [min(nv), max(nv)], "edges": [min(ne), max(ne)], "sha256": s.sha256})
+                     "vertices": [min(nv), max(nv)], "edges": [min(ne), max(ne)], "sha256": s.sha256,
+                     "identifiability": source_identifiability(s)})
     if as_json:
         _emit_json(rows)
     else:
@@ -287,6 +289,31 @@ def reproduce(
     console = out
     path = run_reproduce(list(names or []), quick, report, results, console, executor, workers)
     console.print(f"wrote {path}", markup=False)
+
+
+world_app = typer.Typer(no_args_is_help=True, help="Inspect worlds.")
+app.add_typer(world_app, name="world")
+
+
+@world_app.command("info")
+def world_info(
+    world: str = typer.Argument(..., help="SUITE:INDEX or a world file (JSON, node-link JSON, GraphML)"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Size and identifiability of a world under simple and multigraph hypotheses.
+
+    Identifiable: no smaller map of the class predicts the same observations
+    (degrees) from the anchored start; minimal_vertices is that smallest map's size."""
+    from .harness.worlds import resolve_world
+    from .identify import world_facts
+    from .reports import print_world_info
+
+    w = resolve_world(world, _registry())
+    doc = {"world": world, "name": w.name, "edges": w.n_edges, **world_facts(w)}
+    if as_json:
+        _emit_json(doc)
+    else:
+        print_world_info(out, doc)
 
 
 def main() -> None:

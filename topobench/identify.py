@@ -359,7 +359,9 @@ CLASSES = ("simple", "multigraph")
 
 def world_facts(world: World) -> dict[str, Any]:
     """``identifiable`` and ``minimal_vertices`` per hypothesis class, plus the
-    sizes of the world's automaton and of its minimal one (see the module docstring)."""
+    sizes of the world's automaton (``states``) and of its minimal one
+    (``classes``); ``rigid`` when they are equal, and then the world is the only
+    map of its size that predicts its observations (see the module docstring)."""
     return dict(_facts(world.rotation, world.multigraph))
 
 
@@ -369,12 +371,21 @@ def _facts(rotation: tuple[tuple[int, ...], ...], multigraph: bool) -> tuple[tup
 
     g = PortGraph.of_world(build_world("w", rotation, multigraph=multigraph))
     q = minimise(g)
-    out: dict[str, Any] = {"vertices": g.n, "states": sum(g.degrees), "classes": q.size}
+    out: dict[str, Any] = {"vertices": g.n, "states": sum(g.degrees), "classes": q.size,
+                           "rigid": q.size == sum(g.degrees), "simple_graph": g.simple}
     in_class = {"simple": g.simple, "multigraph": True}
     for name in CLASSES:
         m = minimal_model(g, simple=name == "simple")
         out[name] = {"identifiable": in_class[name] and m.n == g.n, "minimal_vertices": m.n}
     return tuple(out.items())
+
+
+def source_identifiability(source: Any) -> list[dict[str, Any]]:
+    """Per world of a suite (any :class:`~topobench.protocols.WorldSource`): the
+    facts per hypothesis class, stored ones when the suite has them."""
+    if hasattr(source, "identifiability"):
+        return list(source.identifiability())
+    return [{c: world_facts(source[i])[c] for c in CLASSES} for i in range(len(source))]
 
 
 # -- predictive correctness of a trial's top map ---------------------------------------------

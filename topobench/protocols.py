@@ -181,6 +181,12 @@ class TrialResult(BaseModel):
     solved: bool = False
     isomorphic: bool = False
     rank: int | None = None
+    #: the top-ranked map is closed and predicts every observation (degrees) the world can
+    #: produce from the robot's true state (:mod:`topobench.identify`); None when the trial failed
+    top_equivalent: bool | None = None
+    #: no smaller map of the manager's hypothesis class (simple, or multigraph with the
+    #: manager's ``multigraph`` option) predicts the same observations as the world
+    identifiable: bool | None = None
     cover_step: int | None = None
     vertex_cover_step: int | None = None
     steps: int = 0

@@ -21,6 +21,19 @@ def suites_table(rows: list[dict[str, Any]]) -> Table:
     return t
 
 
+def print_world_info(console: Console, doc: dict[str, Any]) -> None:
+    console.print(f"{doc['name']} ({doc['world']}): {doc['vertices']} vertices, {doc['edges']} edges"
+                  + ("" if doc["simple_graph"] else " (loops or parallel edges)"), markup=False, highlight=False)
+    console.print(f"  automaton: {doc['states']} states (vertex, entry port), {doc['classes']} after minimisation"
+                  + (" (rigid: no other map of its size looks the same)" if doc["rigid"] else ""),
+                  markup=False, highlight=False)
+    for c in ("simple", "multigraph"):
+        f = doc[c]
+        verdict = "identifiable" if f["identifiable"] else "NOT identifiable"
+        console.print(f"  {c} hypotheses: {verdict}; smallest equivalent map has {f['minimal_vertices']} vertices",
+                      markup=False, highlight=False)
+
+
 def print_result(console: Console, spec: TrialSpec, r: TrialResult) -> None:
     console.print(f"[bold]{spec.strategy}[/] on {spec.world} with {spec.manager} (stop {spec.stop}, seed {spec.seed})")
     verdict = "[green]solved[/]" if r.solved else "[red]not solved[/]"

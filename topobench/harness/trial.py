@@ -30,6 +30,7 @@ import numpy as np
 
 from ..belief import EMPTY_BELIEF, Belief
 from ..errors import InvalidActionError, TopobenchError, one_line
+from ..identify import multigraph_option, predictive_scores
 from ..plugins import Registry, registry
 from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
 from ..robot import Robot, check_action
@@ -153,8 +154,11 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
         ranked = manager.ranked()
         rank = true_rank(world, ranked, (robot.vertex, robot.ref))
         iso = any_isomorphic(world, ranked)
+    top_eq, identifiable = predictive_scores(world, ranked if status == "ok" else None, (robot.vertex, robot.ref),
+                                             multigraph_option(spec.manager_options))
     result = TrialResult(
         status=status, solved=rank is not None, isomorphic=iso, rank=rank,
+        top_equivalent=top_eq, identifiable=identifiable,
         cover_step=robot.edge_cover_step, vertex_cover_step=robot.vertex_cover_step, steps=robot.steps,
         halted=halted, capped=status == "ok" and not goal_met and not halted,
         max_hypotheses=int(getattr(manager, "max_held", 0)), peak_bytes=int(getattr(manager, "peak_bytes", 0)),

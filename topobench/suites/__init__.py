@@ -8,6 +8,14 @@ published score names exactly the worlds it was measured on.  ``tests`` rebuild
 every suite from its recipe and compare hashes; ``python -m topobench.suites``
 regenerates the files after a deliberate change (bump ``SUITE_VERSION``).
 
+The manifest also records, per suite, which worlds are *not identifiable*
+(:mod:`topobench.identify`): ``minimal_vertices[class]`` maps a world's index
+to the size of the smallest map of that hypothesis class (``simple``,
+``multigraph``) that predicts the same observations, for every world where
+that size is not the world's own.  Computed once by :func:`write_suites` and
+stored sparse; the content hashes cover the worlds only, so they are
+unchanged by it.
+
 World ``i`` of a suite is drawn from ``numpy.random.default_rng([seed, i])``.
 """
 
@@ -116,6 +124,8 @@ class Suite:
     sha256: str
     worlds: tuple[World, ...] = field(repr=False)
     source: str = "topobench"
+    #: ``minimal_vertices`` of the manifest (see the module docstring); None: not stored
+    minimal_vertices: dict[str, dict[str, int]] | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.worlds)
@@ -124,6 +134,23 @@ class Suite:
         if not 0 <= i < len(self.worlds):
             raise WorldError(f"suite {self.name!r} has worlds 0..{len(self.worlds) - 1}, not {i}")
         return self.worlds[i]
+
+    def identifiability(self) -> list[dict[str, Any]]:
+        """Per world: ``identifiable`` and ``minimal_vertices`` per hypothesis class,
+        from the manifest when stored (else computed)."""
+        from ..identify import CLASSES, world_facts
+
+        if self.minimal_vertices is None:
+            return [{c: world_facts(w)[c] for c in CLASSES} for w in self.worlds]
+        out = []
+        for i, w in enumerate(self.worlds):
+            row = {}
+            for c in CLASSES:
+                m = self.minimal_vertices[c].get(str(i), w.n)
+                row[c] = {"identifiable": (c == "multigraph" or not w.multigraph) and m == w.n,
+                          "minimal_vertices": m}
+            out.append(row)
+        return out
 
 
 def _manifest() -> dict[str, Any]:
@@ -142,11 +169,22 @@ def load_builtin_suite(name: str) -> Suite:
     digest = suite_hash(specs)
     if digest != entry["sha256"]:
         raise WorldError(f"suite {name!r}: content hash {digest[:12]} does not match the manifest's {entry['sha256'][:12]}")
-    return Suite(name, entry["version"], digest, tuple(World.from_spec(s) for s in specs))
+    return Suite(name, entry["version"], digest, tuple(World.from_spec(s) for s in specs),
+                 minimal_vertices=entry.get("minimal_vertices"))
 
 
 def builtin_suite_names() -> list[str]:
     return sorted(_manifest()["suites"])
+
+
+def minimal_vertices(worlds: list[World]) -> dict[str, dict[str, int]]:
+    """The manifest's sparse ``minimal_vertices``: per hypothesis class, index ->
+    smallest equivalent map's size, for the worlds where it is not their own."""
+    from ..identify import CLASSES, world_facts
+
+    facts = [world_facts(w) for w in worlds]
+    return {c: {str(i): f[c]["minimal_vertices"] for i, (w, f) in enumerate(zip(worlds, facts, strict=True))
+                if f[c]["minimal_vertices"] != w.n} for c in CLASSES}
 
 
 def write_suites(out: Path = DATA) -> dict[str, Any]:
@@ -164,6 +202,7 @@ def write_suites(out: Path = DATA) -> dict[str, Any]:
             "worlds": len(specs),
             "sha256": suite_hash(specs),
             "recipe": RECIPES[name].to_json(),
+            "minimal_vertices": minimal_vertices([World.from_spec(s) for s in specs]),
         }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return manifest
