@@ -1,0 +1,299 @@
+"""Identifiability of worlds and predictive correctness of the top map (topobench.identify)."""
+
+from __future__ import annotations
+
+import json
+from itertools import product
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from helpers import cycle_world
+from topobench.harness.lineage import TrueLineage
+from topobench.harness.trial import run_trial
+from topobench.identify import (
+    PortGraph, equivalent, minimal_model, minimise, top_equivalent, world_facts,
+)
+from topobench.mapping.policy import KEEP_ALL, Policy
+from topobench.mapping.reference import ReferenceEngine
+from topobench.protocols import TrialSpec
+from topobench.robot import Robot
+from topobench.suites import builtin_suite_names, load_builtin_suite, minimal_vertices
+from topobench.worlds.generators import generate
+from topobench.worlds.world import World, build_world, world_from_positions
+
+
+def path_world(n: int) -> World:
+    return build_world(f"path{n}", [[w for w in (v - 1, v + 1) if 0 <= w < n] for v in range(n)])
+
+
+def k4() -> World:
+    """K4 drawn planar: the outer triangle 0,1,2 counter-clockwise, 3 in the middle."""
+    pos = [(0.0, 0.0), (2.0, 0.0), (1.0, 2.0), (1.0, 0.7)]
+    return world_from_positions("k4", pos, [(0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3)])
+
+
+def observations(g: PortGraph, actions: tuple[int, ...]) -> list[int] | None:
+    """Degrees seen along ``actions`` from the anchor (None if an action is out of range)."""
+    v, q = g.anchor
+    seen = [g.degrees[v]]
+    for r in actions:
+        if r >= g.degrees[v]:
+            return None
+        v, q = g.target[v][(q + r) % g.degrees[v]]
+        seen.append(g.degrees[v])
+    return seen
+
+
+def walks_agree(a: PortGraph, b: PortGraph, length: int) -> bool:
+    """Every action sequence of ``length`` steps, run side by side, shows the same degrees."""
+    top = max(max(a.degrees), max(b.degrees))
+    for actions in product(range(top), repeat=length):
+        oa, ob = observations(a, actions), observations(b, actions)
+        if oa != ob:
+            return False
+    return True
+
+
+HAND = {  # world -> (simple: identifiable, minimal), (multigraph: identifiable, minimal)
+    "C6": (cycle_world(6), (False, 3), (False, 1)),
+    "C3": (cycle_world(3), (True, 3), (False, 1)),
+    "prism3": (generate("prism", 0, k=3), (False, 4), (False, 2)),
+    "prism5": (generate("prism", 0, k=5), (False, 4), (False, 2)),
+    "K4": (k4(), (True, 4), (False, 2)),
+    "P2": (path_world(2), (True, 2), (True, 2)),
+    "P5": (path_world(5), (True, 5), (True, 5)),
+    "tree8": (generate("tree", 3, n=8), (True, 8), (True, 8)),
+    "grid4x4": (generate("grid", 0, rows=4, cols=4), (False, 12), (False, 4)),
+    "ladder4": (generate("ladder", 0, k=4), (True, 8), (False, 4)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HAND))
+def test_hand_cases(name):
+    world, simple, multi = HAND[name]
+    f = world_facts(world)
+    assert (f["simple"]["identifiable"], f["simple"]["minimal_vertices"]) == simple
+    assert (f["multigraph"]["identifiable"], f["multigraph"]["minimal_vertices"]) == multi
+
+
+@pytest.mark.parametrize("name", sorted(HAND))
+def test_found_models_walk_side_by_side_with_the_world(name):
+    world, simple, multi = HAND[name]
+    g = PortGraph.of_world(world)
+    for is_simple, (_, size) in ((True, simple), (False, multi)):
+        m = minimal_model(g, simple=is_simple)
+        assert m.n == size
+        assert m.simple or not is_simple
+        assert equivalent(g, m) and equivalent(m, g)
+        assert walks_agree(g, m, 6)
+
+
+def test_the_found_maps_are_the_expected_graphs():
+    def graph(m: PortGraph) -> nx.MultiGraph:
+        out = nx.MultiGraph()
+        out.add_edges_from((v, w) for v, ports in enumerate(m.target) for p, (w, s) in enumerate(ports) if (v, p) < (w, s))
+        return out
+
+    c6 = PortGraph.of_world(cycle_world(6))
+    assert nx.is_isomorphic(graph(minimal_model(c6, simple=True)), nx.cycle_graph(3))
+    one = minimal_model(c6, simple=False)
+    assert one.degrees == (2,) and one.target == (((0, 1), (0, 0)),)  # a single vertex with a self-loop
+    prism = PortGraph.of_world(generate("prism", 0, k=4))
+    assert nx.is_isomorphic(graph(minimal_model(prism, simple=True)), nx.complete_graph(4))
+
+
+def test_minimisation_by_hand():
+    assert minimise(PortGraph.of_world(cycle_world(6))).size == 1
+    q = minimise(PortGraph.of_world(path_world(3)))  # the two ends alike; the middle's two ports alike
+    assert q.size == 2 and q.cls[0] == q.cls[2] and q.cls[1][0] == q.cls[1][1]
+    # the 2x3 grid's half-turn pairs its 14 states up; nothing else is alike
+    assert minimise(PortGraph.of_world(load_builtin_suite("ci-tiny")[3])).size == 7
+
+
+def test_equivalence_tells_different_worlds_apart():
+    p3, p4 = PortGraph.of_world(path_world(3)), PortGraph.of_world(path_world(4))
+    assert not equivalent(p3, p4) and not walks_agree(p3, p4, 3)
+    c6 = PortGraph.of_world(cycle_world(6))
+    assert equivalent(c6, PortGraph.of_world(cycle_world(4)))
+    # the same world from a non-equivalent start: P3 from an end vs from the middle
+    assert not equivalent(p3, PortGraph(p3.degrees, p3.target, (1, 0)))
+
+
+@pytest.mark.parametrize("world,steps", [(cycle_world(6), 40), (generate("ladder", 0, k=4), 40),
+                                         (generate("prism", 0, k=3), 20), (path_world(4), 30)])
+@pytest.mark.parametrize("multigraph", [False, True])
+def test_brute_force_the_full_tree_agrees(world, steps, multigraph):
+    """The engine's whole tree after a long random walk: its smallest closed maps
+    have exactly minimal_vertices vertices, and each predicts every observation."""
+    rng = np.random.default_rng(1)
+    robot = Robot(world)
+    engine = ReferenceEngine(Policy(keep=KEEP_ALL, cap=200_000, multigraph=multigraph), world.degree(0), None)
+    for _ in range(steps):
+        r = int(rng.integers(world.degree(robot.vertex)))
+        engine.step(r, robot.move(r).degree, None)
+    closed = [h for h in engine.export() if h["closed"]]
+    smallest = min(h["vertices"] for h in closed)
+    assert smallest == world_facts(world)["multigraph" if multigraph else "simple"]["minimal_vertices"]
+    for h in closed:
+        if h["vertices"] == smallest:
+            assert top_equivalent(world, [h], (robot.vertex, robot.ref))
+
+
+# -- shipped suites ----------------------------------------------------------------------------
+
+UNIDENTIFIABLE_SIMPLE = {  # the issue's measurement: 33 worlds
+    "hard-cycle": {str(i): 3 for i in range(10)}, "hard-prism": {str(i): 4 for i in range(10)},
+    "hard-regular": {str(i): 4 for i in range(10)}, "hard-grid": {"7": 12}, "ci-tiny": {"1": 3, "2": 4},
+}
+ALSO_MULTIGRAPH = {  # beyond those: C3, the 2x4 and 2x6 grids, every even ladder, paper-10-1.6 world 49
+    "ci-tiny": {"0"}, "hard-grid": {"1", "6"}, "hard-ladder": {"1", "3", "5", "7", "9"}, "paper-10-1.6": {"49"},
+}
+PINNED = {  # content hashes before identifiability was added to the manifest: unchanged
+    "ci-tiny": "478b01560e979b78", "hard-cycle": "7691fa64d13dd92b", "hard-deg24": "c0a8a6e0f698e2e6",
+    "hard-grid": "a5054bf165926182", "hard-ladder": "c497a8977cfa14cb", "hard-prism": "0b1412a66a0b2ab0",
+    "hard-regular": "8197f7dab1ac7bb5", "hard-tree": "4c52eefd9c20d18c", "paper-10-1.2": "6ed7e508c7f119ab",
+    "paper-10-1.4": "cbe3b56de82a2cd3", "paper-10-1.6": "b02547a5192fe111", "paper-10-1.8": "a057f2fd654b22a8",
+    "paper-10-2.0": "248d64d77344e2b5", "paper-20-1.2": "6fca2a6d90e12af9", "paper-30-1.2": "1fb0f0c6f7d0899b",
+    "paper-30-1.4": "632a7591633c5493", "paper-30-1.6": "37e93fd6a79dfecb", "paper-40-1.2": "37eabeaa5bd72867",
+    "paper-50-1.2": "76352ab3658a804f",
+}
+
+
+def test_stored_identifiability_equals_a_fresh_computation_and_the_measured_numbers():
+    assert set(builtin_suite_names()) == set(PINNED)
+    for name in builtin_suite_names():
+        suite = load_builtin_suite(name)
+        assert suite.sha256[:16] == PINNED[name], name
+        assert suite.minimal_vertices == minimal_vertices(list(suite.worlds)), name
+        assert suite.minimal_vertices["simple"] == UNIDENTIFIABLE_SIMPLE.get(name, {}), name
+        assert set(suite.minimal_vertices["multigraph"]) == (set(UNIDENTIFIABLE_SIMPLE.get(name, {}))
+                                                             | ALSO_MULTIGRAPH.get(name, set())), name
+        rows = suite.identifiability()
+        for i, w in enumerate(suite.worlds):
+            for c in ("simple", "multigraph"):
+                assert rows[i][c]["identifiable"] == (str(i) not in suite.minimal_vertices[c])
+                assert rows[i][c]["minimal_vertices"] <= w.n
+
+
+@pytest.mark.parametrize("ref,simple,multi", [
+    ("hard-cycle:4", 3, 1), ("hard-prism:2", 4, 2), ("hard-regular:9", 4, 2), ("hard-grid:7", 12, 4),
+    ("ci-tiny:1", 3, 1), ("ci-tiny:2", 4, 2), ("hard-ladder:3", 12, 6), ("paper-10-1.6:49", 10, 5),
+])
+def test_a_shipped_world_of_each_affected_suite(ref, simple, multi):
+    name, i = ref.split(":")
+    world = load_builtin_suite(name)[int(i)]
+    g = PortGraph.of_world(world)
+    for is_simple, size in ((True, simple), (False, multi)):
+        m = minimal_model(g, simple=is_simple)
+        assert m.n == size and (m.simple or not is_simple)
+        assert equivalent(g, m) and walks_agree(g, m, 5)
+
+
+# -- top_equivalent ----------------------------------------------------------------------------
+
+def covering_truth(world: World, seed: int = 0) -> tuple[dict, tuple[int, int]]:
+    """The true map after a random walk to edge coverage, and the robot's true state."""
+    rng = np.random.default_rng(seed)
+    robot, lineage = Robot(world), TrueLineage(world)
+    while not robot.covered:
+        r = int(rng.integers(world.degree(robot.vertex)))
+        robot.move(r)
+        lineage.move(r)
+    return lineage.export(), (robot.vertex, robot.ref)
+
+
+def as_hypothesis(m: PortGraph) -> dict:
+    edges = sorted([v, p, w, s] for v, ports in enumerate(m.target) for p, (w, s) in enumerate(ports) if (v, p) <= (w, s))
+    return {"vertices": m.n, "pending": 0, "closed": True, "degrees": list(m.degrees), "edges": edges,
+            "pending_ports": [], "position": list(m.anchor)}
+
+
+def test_top_equivalent_for_the_truth_a_k4_model_of_a_prism_and_not_a_mispredicting_map():
+    prism = generate("prism", 0, k=4)
+    truth, pos = covering_truth(prism)
+    assert truth["closed"] and top_equivalent(prism, [truth], pos)
+    k4_model = as_hypothesis(minimal_model(PortGraph.of_world(prism), simple=True))
+    assert k4_model["vertices"] == 4 and top_equivalent(prism, [k4_model], pos)
+
+    world = load_builtin_suite("paper-10-1.6")[0]
+    truth, pos = covering_truth(world)
+    assert top_equivalent(world, [truth], pos)
+    # swap the far ends of two edges whose far ends differ in degree: crossing the first
+    # edge now predicts the wrong degree, and nothing else changes
+    deg = truth["degrees"]
+    (i, a), (j, b) = next(((i, a), (j, b)) for i, a in enumerate(truth["edges"]) for j, b in enumerate(truth["edges"])
+                          if i < j and len({a[0], a[2], b[0], b[2]}) == 4 and deg[a[2]] != deg[b[2]])
+    edges = [list(e) for e in truth["edges"]]
+    edges[i], edges[j] = [a[0], a[1], b[2], b[3]], [b[0], b[1], a[2], a[3]]
+    wrong = {**truth, "edges": sorted(edges)}
+    assert not top_equivalent(world, [wrong], pos)
+    assert not top_equivalent(world, [wrong, truth], pos)   # only the top map counts
+    assert top_equivalent(world, [truth, wrong], pos)
+    open_map = {**truth, "closed": False, "pending": 1}
+    assert not top_equivalent(world, [open_map], pos) and not top_equivalent(world, [], pos)
+    assert not top_equivalent(world, [{**truth, "position": [pos[0], 99]}], pos)  # malformed
+
+
+def test_a_trial_reports_top_equivalent_and_identifiable():
+    r = run_trial(TrialSpec(world="hard-prism:3", seed=0)).result
+    assert r.status == "ok" and r.identifiable is False and r.rank != 1
+    r = run_trial(TrialSpec(world="ci-tiny:0", seed=0)).result   # C3: identifiable as a simple graph only
+    assert r.identifiable is True and r.rank == 1 and r.top_equivalent is True
+    r = run_trial(TrialSpec(world="ci-tiny:0", seed=0, manager_options={"multigraph": "true"})).result
+    assert r.identifiable is False and r.rank != 1 and r.top_equivalent is True
+    failed = run_trial(TrialSpec(world="hard-ladder:4", seed=0, manager_options={"n": 1})).result
+    assert failed.status == "exhausted" and failed.top_equivalent is None and failed.identifiable is True
+
+
+def test_on_rigid_worlds_top_equivalent_is_the_truth_ranked_first():
+    """Many trials.  On a rigid world (its automaton already minimal) the world is the only
+    map of its size that predicts its observations, so the two scores agree; on every world
+    the truth ranked first is an equivalent top map.  (Identifiable but not rigid worlds may
+    have another map of the same size that looks alike: the 2x3 grid and two triangles joined
+    by an edge; there the truth ranked second behind it is still top_equivalent.)"""
+    seen = {"rigid": 0, "other": 0}
+    for ref in [f"ci-tiny:{i}" for i in range(8)] + [f"paper-10-1.6:{i}" for i in range(12)]:
+        for seed, n in product(range(2), (5, 30)):
+            r = run_trial(TrialSpec(world=ref, seed=seed, manager_options={"n": n})).result
+            if r.status != "ok":
+                continue
+            if r.rank == 1:
+                assert r.top_equivalent, (ref, seed, n)
+            name, i = ref.split(":")
+            if world_facts(load_builtin_suite(name)[int(i)])["rigid"]:
+                seen["rigid"] += 1
+                assert r.top_equivalent == (r.rank == 1), (ref, seed, n)
+            else:
+                seen["other"] += 1
+    assert seen["rigid"] >= 40 and seen["other"] >= 10
+
+
+# -- the command line --------------------------------------------------------------------------
+
+def test_world_info_cli(cli, tmp_path):
+    r = cli("world", "info", "hard-cycle:0", "--json")
+    assert r.code == 0, r.err
+    doc = r.json()
+    assert doc["simple"] == {"identifiable": False, "minimal_vertices": 3}
+    assert doc["multigraph"] == {"identifiable": False, "minimal_vertices": 1}
+    assert doc["vertices"] == 6 and doc["states"] == 12 and doc["classes"] == 1
+    path = tmp_path / "k4.json"
+    path.write_text(k4().to_spec().model_dump_json())
+    r = cli("world", "info", str(path))
+    assert r.code == 0, r.err
+    assert "simple hypotheses: identifiable" in r.out and "multigraph hypotheses: NOT identifiable" in r.out
+    r = cli("world", "info", "hard-cycle:99")
+    assert r.code == 2 and r.err.startswith("topobench: error:") and len(r.err.strip().splitlines()) == 1
+
+
+def test_suites_json_carries_identifiability(cli):
+    r = cli("suites", "--json")
+    assert r.code == 0, r.err
+    rows = {row["name"]: row for row in r.json()}
+    grid = rows["hard-grid"]["identifiability"]
+    assert len(grid) == 10 and grid[7]["simple"] == {"identifiable": False, "minimal_vertices": 12}
+    assert grid[0]["simple"] == {"identifiable": True, "minimal_vertices": 6}
+    assert all(not w["simple"]["identifiable"] for w in rows["hard-cycle"]["identifiability"])
+    json.dumps(rows)  # plain JSON throughout
