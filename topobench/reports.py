@@ -39,6 +39,9 @@ def print_result(console: Console, spec: TrialSpec, r: TrialResult) -> None:
     verdict = "[green]solved[/]" if r.solved else "[red]not solved[/]"
     console.print(f"  status {r.status}: {verdict}; true map rank {r.rank if r.rank else '-'}; "
                   f"isomorphic model held: {'yes' if r.isomorphic else 'no'}")
+    if r.top_equivalent is not None:
+        ident = "" if r.identifiable else " (the world is not identifiable: a smaller map predicts the same)"
+        console.print(f"  top map predicts every observation: {'yes' if r.top_equivalent else 'no'}{ident}")
     cov = r.cover_step if r.cover_step is not None else "not reached"
     vcov = r.vertex_cover_step if r.vertex_cover_step is not None else "not reached"
     console.print(f"  {r.steps} steps; edge coverage at {cov}; vertex coverage at {vcov}"
