@@ -13,13 +13,13 @@ from helpers import cycle_world
 from topobench.harness.lineage import TrueLineage
 from topobench.harness.trial import run_trial
 from topobench.identify import (
-    PortGraph, equivalent, minimal_model, minimise, top_equivalent, world_facts,
+    PortGraph, equivalent, minimal_model, minimise, realisations, top_equivalent, world_facts,
 )
 from topobench.mapping.policy import KEEP_ALL, Policy
 from topobench.mapping.reference import ReferenceEngine
 from topobench.protocols import TrialSpec
 from topobench.robot import Robot
-from topobench.suites import builtin_suite_names, load_builtin_suite, minimal_vertices
+from topobench.suites import builtin_suite_names, identifiability_entries, load_builtin_suite
 from topobench.worlds.generators import generate
 from topobench.worlds.world import World, build_world, world_from_positions
 
@@ -88,6 +88,42 @@ def test_found_models_walk_side_by_side_with_the_world(name):
         assert m.simple or not is_simple
         assert equivalent(g, m) and equivalent(m, g)
         assert walks_agree(g, m, 6)
+
+
+@pytest.mark.parametrize("name", sorted(HAND))
+def test_enumerating_every_equivalent_map_confirms_the_minimum(name):
+    """Brute force, independent of the closed form and the 0/1 search: no map of the
+    class below minimal_vertices is equivalent, and one of that size is."""
+    world, simple, multi = HAND[name]
+    g = PortGraph.of_world(world)
+    for is_simple, (_, size) in ((True, simple), (False, multi)):
+        assert realisations(g, size - 1, is_simple) == []
+        (m,) = realisations(g, size, is_simple, stop_after=1)
+        assert m.n == size and equivalent(g, m) and (m.simple or not is_simple)
+
+
+def test_enumeration_finds_each_anchored_map_once():
+    c6 = PortGraph.of_world(cycle_world(6))
+    assert sorted(m.n for m in realisations(c6, 6, simple=True)) == [3, 4, 5, 6]   # C3..C6
+    # a vertex with a self-loop, and two vertices joined twice
+    assert sorted(m.n for m in realisations(c6, 2, simple=False)) == [1, 2]
+
+
+def test_uniqueness():
+    facts = {name: world_facts(w) for name, (w, _, _) in HAND.items()}
+    assert facts["C3"]["simple"]["unique"] and facts["P5"]["simple"]["unique"] and facts["tree8"]["multigraph"]["unique"]
+    assert not facts["C6"]["simple"]["unique"]   # not identifiable, so not unique
+    # K4: identifiable, but its other rotation systems look the same (8 anchored maps of 4 vertices)
+    assert facts["K4"]["simple"]["identifiable"] and not facts["K4"]["simple"]["unique"]
+    assert len(realisations(PortGraph.of_world(k4()), 4, simple=True)) == 8
+    # the 2x3 grid looks exactly like two triangles joined by an edge
+    grid = load_builtin_suite("ci-tiny")[3]
+    f = world_facts(grid)["simple"]
+    assert f["identifiable"] and not f["unique"]
+    graphs = [nx.Graph([(v, w) for v, ports in enumerate(m.target) for w, _ in ports])
+              for m in realisations(PortGraph.of_world(grid), 6, simple=True)]
+    bowtie = nx.Graph([(0, 1), (1, 2), (2, 0), (2, 3), (3, 4), (4, 5), (5, 3)])
+    assert any(nx.is_isomorphic(h, bowtie) for h in graphs) and any(nx.is_isomorphic(h, grid.to_networkx()) for h in graphs)
 
 
 def test_the_found_maps_are_the_expected_graphs():
@@ -166,7 +202,8 @@ def test_stored_identifiability_equals_a_fresh_computation_and_the_measured_numb
     for name in builtin_suite_names():
         suite = load_builtin_suite(name)
         assert suite.sha256[:16] == PINNED[name], name
-        assert suite.minimal_vertices == minimal_vertices(list(suite.worlds)), name
+        fresh = identifiability_entries(list(suite.worlds))
+        assert suite.minimal_vertices == fresh["minimal_vertices"] and suite.not_unique == fresh["not_unique"], name
         assert suite.minimal_vertices["simple"] == UNIDENTIFIABLE_SIMPLE.get(name, {}), name
         assert set(suite.minimal_vertices["multigraph"]) == (set(UNIDENTIFIABLE_SIMPLE.get(name, {}))
                                                              | ALSO_MULTIGRAPH.get(name, set())), name
@@ -175,6 +212,9 @@ def test_stored_identifiability_equals_a_fresh_computation_and_the_measured_numb
             for c in ("simple", "multigraph"):
                 assert rows[i][c]["identifiable"] == (str(i) not in suite.minimal_vertices[c])
                 assert rows[i][c]["minimal_vertices"] <= w.n
+                assert rows[i][c]["unique"] == (rows[i][c]["identifiable"] and i not in suite.not_unique[c])
+    # every hard-ladder world looks exactly like another map of its size as a simple graph
+    assert load_builtin_suite("hard-ladder").not_unique["simple"] == list(range(10))
 
 
 @pytest.mark.parametrize("ref,simple,multi", [
@@ -247,27 +287,29 @@ def test_a_trial_reports_top_equivalent_and_identifiable():
     assert failed.status == "exhausted" and failed.top_equivalent is None and failed.identifiable is True
 
 
-def test_on_rigid_worlds_top_equivalent_is_the_truth_ranked_first():
-    """Many trials.  On a rigid world (its automaton already minimal) the world is the only
-    map of its size that predicts its observations, so the two scores agree; on every world
-    the truth ranked first is an equivalent top map.  (Identifiable but not rigid worlds may
-    have another map of the same size that looks alike: the 2x3 grid and two triangles joined
-    by an edge; there the truth ranked second behind it is still top_equivalent.)"""
-    seen = {"rigid": 0, "other": 0}
-    for ref in [f"ci-tiny:{i}" for i in range(8)] + [f"paper-10-1.6:{i}" for i in range(12)]:
-        for seed, n in product(range(2), (5, 30)):
-            r = run_trial(TrialSpec(world=ref, seed=seed, manager_options={"n": n})).result
+def test_on_unique_worlds_top_equivalent_is_the_truth_ranked_first():
+    """Many trials.  On a unique world (no other map of its size or smaller looks the same)
+    the two scores agree; on every world the truth ranked first is an equivalent top map.
+    (Identifiable worlds that are not unique — the 2x3 grid, the ladders — have another map
+    of their size that looks alike; the truth ranked second behind it is still top_equivalent.)"""
+    seen = {"unique": 0, "identifiable, not unique": 0, "unidentifiable": 0}
+    for ref in [f"ci-tiny:{i}" for i in range(8)] + [f"hard-ladder:{i}" for i in range(3)] + \
+               [f"paper-10-1.6:{i}" for i in range(10)]:
+        name, i = ref.split(":")
+        for seed, n, mg in product(range(2), (5, 30), (False, True)):
+            r = run_trial(TrialSpec(world=ref, seed=seed, manager_options={"n": n, "multigraph": mg})).result
             if r.status != "ok":
                 continue
+            facts = world_facts(load_builtin_suite(name)[int(i)])["multigraph" if mg else "simple"]
+            assert r.identifiable == facts["identifiable"]
             if r.rank == 1:
-                assert r.top_equivalent, (ref, seed, n)
-            name, i = ref.split(":")
-            if world_facts(load_builtin_suite(name)[int(i)])["rigid"]:
-                seen["rigid"] += 1
-                assert r.top_equivalent == (r.rank == 1), (ref, seed, n)
+                assert r.top_equivalent, (ref, seed, n, mg)
+            if facts["unique"]:
+                seen["unique"] += 1
+                assert r.top_equivalent == (r.rank == 1), (ref, seed, n, mg)
             else:
-                seen["other"] += 1
-    assert seen["rigid"] >= 40 and seen["other"] >= 10
+                seen["identifiable, not unique" if facts["identifiable"] else "unidentifiable"] += 1
+    assert seen["unique"] >= 40 and min(seen.values()) >= 5, seen
 
 
 # -- the command line --------------------------------------------------------------------------
@@ -276,8 +318,8 @@ def test_world_info_cli(cli, tmp_path):
     r = cli("world", "info", "hard-cycle:0", "--json")
     assert r.code == 0, r.err
     doc = r.json()
-    assert doc["simple"] == {"identifiable": False, "minimal_vertices": 3}
-    assert doc["multigraph"] == {"identifiable": False, "minimal_vertices": 1}
+    assert doc["simple"] == {"identifiable": False, "minimal_vertices": 3, "unique": False}
+    assert doc["multigraph"] == {"identifiable": False, "minimal_vertices": 1, "unique": False}
     assert doc["vertices"] == 6 and doc["states"] == 12 and doc["classes"] == 1
     path = tmp_path / "k4.json"
     path.write_text(k4().to_spec().model_dump_json())
@@ -293,7 +335,8 @@ def test_suites_json_carries_identifiability(cli):
     assert r.code == 0, r.err
     rows = {row["name"]: row for row in r.json()}
     grid = rows["hard-grid"]["identifiability"]
-    assert len(grid) == 10 and grid[7]["simple"] == {"identifiable": False, "minimal_vertices": 12}
-    assert grid[0]["simple"] == {"identifiable": True, "minimal_vertices": 6}
+    assert len(grid) == 10 and grid[7]["simple"] == {"identifiable": False, "minimal_vertices": 12, "unique": False}
+    assert grid[0]["simple"] == {"identifiable": True, "minimal_vertices": 6, "unique": False}
+    assert rows["hard-tree"]["identifiability"][0]["multigraph"]["unique"] is True
     assert all(not w["simple"]["identifiable"] for w in rows["hard-cycle"]["identifiability"])
     json.dumps(rows)  # plain JSON throughout

@@ -61,11 +61,15 @@ A world is **identifiable** in a hypothesis class when it belongs to the class
 and no smaller map of the class is equivalent to it: otherwise the truth can
 be held but a smaller map that predicts the same observations always outranks
 it (fewer vertices first).  Identifiable worlds can still have other
-equivalent maps of the same size that differ from the truth (K4's toroidal
-rotation system looks exactly like its planar one): the truth and such a map
-tie, and either predicts every observation.  A world is *rigid* when its
-automaton is already minimal (one class per state): then the world is the
-only equivalent map of its size.
+equivalent maps of the same size that differ from the truth (the 2x3 grid
+looks exactly like two triangles joined by an edge; K4's toroidal rotation
+system like its planar one): the truth and such a map tie, and either
+predicts every observation.  The world is **unique** when it is identifiable
+and the only map of its size that looks like it, decided by enumerating every
+equivalent anchored map of that size (:func:`realisations`, stopping at the
+second).  A world is *rigid* when its automaton is already minimal (one class
+per state); then it is unique without a search (every vertex over its own
+orbit, every port its own label: the joining is forced).
 
 Degrees only: feature vectors are not part of this automaton (with distinct
 feature means a smaller model merges vertices that θ tells apart).
@@ -358,7 +362,7 @@ CLASSES = ("simple", "multigraph")
 
 
 def world_facts(world: World) -> dict[str, Any]:
-    """``identifiable`` and ``minimal_vertices`` per hypothesis class, plus the
+    """``identifiable``, ``minimal_vertices`` and ``unique`` per hypothesis class, plus the
     sizes of the world's automaton (``states``) and of its minimal one
     (``classes``); ``rigid`` when they are equal, and then the world is the only
     map of its size that predicts its observations (see the module docstring)."""
@@ -376,7 +380,9 @@ def _facts(rotation: tuple[tuple[int, ...], ...], multigraph: bool) -> tuple[tup
     in_class = {"simple": g.simple, "multigraph": True}
     for name in CLASSES:
         m = minimal_model(g, simple=name == "simple")
-        out[name] = {"identifiable": in_class[name] and m.n == g.n, "minimal_vertices": m.n}
+        ident = in_class[name] and m.n == g.n
+        unique = ident and (out["rigid"] or len(realisations(g, g.n, name == "simple", stop_after=2)) == 1)
+        out[name] = {"identifiable": ident, "minimal_vertices": m.n, "unique": unique}
     return tuple(out.items())
 
 
@@ -435,3 +441,71 @@ def predictive_scores(world: World, ranked: Sequence[dict[str, Any]] | None, tru
     manager searched."""
     facts = world_facts(world)["multigraph" if multigraph else "simple"]
     return (None if ranked is None else top_equivalent(world, ranked, true_pos)), facts["identifiable"]
+
+
+# -- every equivalent map up to a size (exact enumeration) -----------------------------------
+
+def realisations(g: PortGraph, bound: int, simple: bool, stop_after: int | None = None) -> list[PortGraph]:
+    """Every anchored map of the class with at most ``bound`` vertices that is
+    equivalent to ``g`` from its anchor, each exactly once (up to ``stop_after``).
+
+    The exploration tree with ``M`` as oracle: vertex 0 is the anchor vertex
+    (port 0 = the anchor port, labelled by the anchor's class); the lowest
+    pending port, labelled ``c``, is joined either to a pending port labelled
+    ``X c`` or to port 0 of a new vertex entered in class ``X c``.  Numbering
+    vertices in creation order makes the branch of an anchored map unique, and
+    every closed leaf maps onto ``M``.  A branch dies as soon as its vertex
+    counts force a ``T`` whose size exceeds ``bound``.  Exponential in the
+    worst case; used to decide uniqueness and to cross-check
+    :func:`minimal_model` by brute force."""
+    q = minimise(g)
+    orbits = q.orbits()
+    orbit_of = {c: i for i, o in enumerate(orbits) for c in o}
+    wrap = [_wrap(q, o) for o in orbits]
+    t0 = _t_min(q)
+
+    def fits(counts: list[int]) -> bool:
+        need = max(m * a for m, a in zip(counts, wrap, strict=True))
+        t = -(-need // t0) * t0
+        return sum(t // a for a in wrap) <= bound
+
+    def label(entry: list[int], v: int, p: int) -> int:
+        c = entry[v]
+        for _ in range(p):
+            c = q.nxt[c]
+        return c
+
+    found: list[PortGraph] = []
+    if bound < 1:
+        return found
+    a0 = q.cls[g.anchor[0]][g.anchor[1]]
+    counts0 = [0] * len(orbits)
+    counts0[orbit_of[a0]] = 1
+    stack = [([a0], [[None] * q.degree[a0]], counts0)]
+    while stack and (stop_after is None or len(found) < stop_after):
+        entry, target, counts = stack.pop()
+        pend = next(((v, p) for v, ports in enumerate(target) for p, x in enumerate(ports) if x is None), None)
+        if pend is None:
+            found.append(PortGraph(tuple(len(t) for t in target), tuple(tuple(t) for t in target), (0, 0)))
+            continue
+        v, p = pend
+        want = q.cross[label(entry, v, p)]
+        nbrs = {w for w, _ in (x for x in target[v] if x is not None)}
+        children = []
+        for w, ports in enumerate(target):
+            if simple and (w == v or w in nbrs):
+                continue
+            for s, x in enumerate(ports):
+                if x is None and (w, s) != (v, p) and label(entry, w, s) == want:
+                    t2 = [list(t) for t in target]
+                    t2[v][p], t2[w][s] = (w, s), (v, p)
+                    children.append((entry, t2, counts))
+        c2 = list(counts)
+        c2[orbit_of[want]] += 1
+        if fits(c2):
+            t2 = [list(t) for t in target] + [[None] * q.degree[want]]
+            u = len(entry)
+            t2[v][p], t2[u][0] = (u, 0), (v, p)
+            children.append((entry + [want], t2, c2))
+        stack.extend(reversed(children))
+    return found

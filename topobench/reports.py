@@ -30,6 +30,8 @@ def print_world_info(console: Console, doc: dict[str, Any]) -> None:
     for c in ("simple", "multigraph"):
         f = doc[c]
         verdict = "identifiable" if f["identifiable"] else "NOT identifiable"
+        if f["identifiable"]:
+            verdict += " and unique" if f["unique"] else " (another map of its size looks the same)"
         console.print(f"  {c} hypotheses: {verdict}; smallest equivalent map has {f['minimal_vertices']} vertices",
                       markup=False, highlight=False)
 

@@ -12,9 +12,10 @@ The manifest also records, per suite, which worlds are *not identifiable*
 (:mod:`topobench.identify`): ``minimal_vertices[class]`` maps a world's index
 to the size of the smallest map of that hypothesis class (``simple``,
 ``multigraph``) that predicts the same observations, for every world where
-that size is not the world's own.  Computed once by :func:`write_suites` and
-stored sparse; the content hashes cover the worlds only, so they are
-unchanged by it.
+that size is not the world's own, and ``not_unique[class]`` lists the
+identifiable worlds that another map of their own size looks exactly like.
+Computed once by :func:`write_suites` and stored sparse; the content hashes
+cover the worlds only, so they are unchanged by it.
 
 World ``i`` of a suite is drawn from ``numpy.random.default_rng([seed, i])``.
 """
@@ -124,8 +125,9 @@ class Suite:
     sha256: str
     worlds: tuple[World, ...] = field(repr=False)
     source: str = "topobench"
-    #: ``minimal_vertices`` of the manifest (see the module docstring); None: not stored
+    #: ``minimal_vertices`` and ``not_unique`` of the manifest (see the module docstring); None: not stored
     minimal_vertices: dict[str, dict[str, int]] | None = field(default=None, repr=False)
+    not_unique: dict[str, list[int]] | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.worlds)
@@ -140,15 +142,16 @@ class Suite:
         from the manifest when stored (else computed)."""
         from ..identify import CLASSES, world_facts
 
-        if self.minimal_vertices is None:
+        if self.minimal_vertices is None or self.not_unique is None:
             return [{c: world_facts(w)[c] for c in CLASSES} for w in self.worlds]
         out = []
         for i, w in enumerate(self.worlds):
             row = {}
             for c in CLASSES:
                 m = self.minimal_vertices[c].get(str(i), w.n)
-                row[c] = {"identifiable": (c == "multigraph" or not w.multigraph) and m == w.n,
-                          "minimal_vertices": m}
+                ident = (c == "multigraph" or not w.multigraph) and m == w.n
+                row[c] = {"identifiable": ident, "minimal_vertices": m,
+                          "unique": ident and i not in self.not_unique[c]}
             out.append(row)
         return out
 
@@ -170,21 +173,26 @@ def load_builtin_suite(name: str) -> Suite:
     if digest != entry["sha256"]:
         raise WorldError(f"suite {name!r}: content hash {digest[:12]} does not match the manifest's {entry['sha256'][:12]}")
     return Suite(name, entry["version"], digest, tuple(World.from_spec(s) for s in specs),
-                 minimal_vertices=entry.get("minimal_vertices"))
+                 minimal_vertices=entry.get("minimal_vertices"), not_unique=entry.get("not_unique"))
 
 
 def builtin_suite_names() -> list[str]:
     return sorted(_manifest()["suites"])
 
 
-def minimal_vertices(worlds: list[World]) -> dict[str, dict[str, int]]:
-    """The manifest's sparse ``minimal_vertices``: per hypothesis class, index ->
-    smallest equivalent map's size, for the worlds where it is not their own."""
+def identifiability_entries(worlds: list[World]) -> dict[str, Any]:
+    """The manifest's sparse ``minimal_vertices`` (per hypothesis class, index ->
+    smallest equivalent map's size, where it is not the world's own) and
+    ``not_unique`` (per class, the identifiable worlds that are not unique)."""
     from ..identify import CLASSES, world_facts
 
     facts = [world_facts(w) for w in worlds]
-    return {c: {str(i): f[c]["minimal_vertices"] for i, (w, f) in enumerate(zip(worlds, facts, strict=True))
-                if f[c]["minimal_vertices"] != w.n} for c in CLASSES}
+    return {
+        "minimal_vertices": {c: {str(i): f[c]["minimal_vertices"] for i, (w, f) in enumerate(zip(worlds, facts,
+                                 strict=True)) if f[c]["minimal_vertices"] != w.n} for c in CLASSES},
+        "not_unique": {c: [i for i, f in enumerate(facts) if f[c]["identifiable"] and not f[c]["unique"]]
+                       for c in CLASSES},
+    }
 
 
 def write_suites(out: Path = DATA) -> dict[str, Any]:
@@ -202,7 +210,7 @@ def write_suites(out: Path = DATA) -> dict[str, Any]:
             "worlds": len(specs),
             "sha256": suite_hash(specs),
             "recipe": RECIPES[name].to_json(),
-            "minimal_vertices": minimal_vertices([World.from_spec(s) for s in specs]),
+            **identifiability_entries([World.from_spec(s) for s in specs]),
         }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return manifest
