@@ -231,6 +231,38 @@ def test_a_shipped_world_of_each_affected_suite(ref, simple, multi):
         assert equivalent(g, m) and walks_agree(g, m, 5)
 
 
+def test_brute_force_confirms_every_affected_shipped_world():
+    """Every shipped world with a smaller multigraph model (the only ones where the 0/1
+    search runs): enumeration finds no map below minimal_vertices and one at it."""
+    checked = 0
+    for name in builtin_suite_names():
+        for w in load_builtin_suite(name).worlds:
+            f = world_facts(w)
+            if f["multigraph"]["minimal_vertices"] == w.n:
+                continue
+            g = PortGraph.of_world(w)
+            for c in ("simple", "multigraph"):
+                size = f[c]["minimal_vertices"]
+                assert realisations(g, size - 1, c == "simple") == [], (w.name, c)
+                assert len(realisations(g, size, c == "simple", stop_after=1)) == 1, (w.name, c)
+            checked += 1
+    assert checked == 42
+
+
+def test_multigraph_worlds_under_simple_hypotheses():
+    """A world with a self-loop is outside the simple class: not identifiable there, and
+    its smallest simple look-alike can be larger than the world."""
+    loop = build_world("loop", [[0, 0]], multigraph=True)           # one vertex, one self-loop
+    sun = build_world("sun", [[1, 0, 0], [0]], multigraph=True)      # a loop and a pendant edge
+    for world, simple_size in ((loop, 3), (sun, 6)):
+        f = world_facts(world)
+        assert f["simple_graph"] is False
+        assert f["simple"] == {"identifiable": False, "minimal_vertices": simple_size, "unique": False}
+        assert f["multigraph"]["identifiable"] and f["multigraph"]["minimal_vertices"] == world.n
+        m = minimal_model(PortGraph.of_world(world), simple=True)
+        assert m.simple and m.n == simple_size and walks_agree(PortGraph.of_world(world), m, 6)
+
+
 # -- top_equivalent ----------------------------------------------------------------------------
 
 def covering_truth(world: World, seed: int = 0) -> tuple[dict, tuple[int, int]]:

@@ -98,7 +98,6 @@ from pydantic import TypeAdapter, ValidationError
 from .worlds.world import World
 
 Port = tuple[int, int]
-Target = Sequence[Sequence[Port]]
 
 
 @dataclass(frozen=True)
@@ -396,7 +395,7 @@ def source_identifiability(source: Any) -> list[dict[str, Any]]:
 
 # -- predictive correctness of a trial's top map ---------------------------------------------
 
-def hypothesis_graph(hyp: dict[str, Any]) -> PortGraph | None:
+def hypothesis_ports(hyp: dict[str, Any]) -> PortGraph | None:
     """A closed hypothesis (the managers' export format) as a port graph anchored at
     its robot position; None when it is open or malformed."""
     try:
@@ -421,7 +420,7 @@ def top_equivalent(world: World, ranked: Sequence[dict[str, Any]], true_pos: Por
     world can produce from the robot's true state ``true_pos``."""
     if not ranked:
         return False
-    model = hypothesis_graph(ranked[0])
+    model = hypothesis_ports(ranked[0])
     return model is not None and equivalent(PortGraph.of_world(world, true_pos), model)
 
 
