@@ -26,11 +26,29 @@ def reached(what: str, step: int | None) -> str:
     return f"{what} at step {step}" if step is not None else f"{what} not reached"
 
 
+def print_world_info(console: Console, doc: dict[str, Any]) -> None:
+    console.print(f"{doc['name']} ({doc['world']}): {doc['vertices']} vertices, {doc['edges']} edges"
+                  + ("" if doc["simple_graph"] else " (loops or parallel edges)"), markup=False, highlight=False)
+    console.print(f"  automaton: {doc['states']} states (vertex, entry port), {doc['classes']} after minimisation"
+                  + (" (rigid: no other map of its size looks the same)" if doc["rigid"] else ""),
+                  markup=False, highlight=False)
+    for c in ("simple", "multigraph"):
+        f = doc[c]
+        verdict = "identifiable" if f["identifiable"] else "NOT identifiable"
+        if f["identifiable"]:
+            verdict += " and unique" if f["unique"] else " (another map of its size looks the same)"
+        console.print(f"  {c} hypotheses: {verdict}; smallest equivalent map has {f['minimal_vertices']} vertices",
+                      markup=False, highlight=False)
+
+
 def print_result(console: Console, spec: TrialSpec, r: TrialResult) -> None:
     console.print(f"[bold]{spec.strategy}[/] on {spec.world} with {spec.manager} (stop {spec.stop}, seed {spec.seed})")
     verdict = "[green]solved[/]" if r.solved else "[red]not solved[/]"
     console.print(f"  status {r.status}: {verdict}; true map rank {r.rank if r.rank else '-'}; "
                   f"isomorphic model held: {'yes' if r.isomorphic else 'no'}")
+    if r.top_equivalent is not None:
+        ident = "" if r.identifiable else " (the world is not identifiable: a smaller map predicts the same)"
+        console.print(f"  top map predicts every observation: {'yes' if r.top_equivalent else 'no'}{ident}")
     console.print(f"  {r.steps} steps; {reached('edge coverage', r.cover_step)}; "
                   f"{reached('vertex coverage', r.vertex_cover_step)}"
                   + ("; stopped by the step cap" if r.capped else "") + ("; the strategy halted" if r.halted else ""))
