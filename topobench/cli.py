@@ -217,12 +217,12 @@ def compete(
     record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
     record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in each recording"),
+    wide: bool = typer.Option(False, "--wide", help="every column (plugin, trials, resources, per-suite scores)"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
     """Run a competition: isolated trials, resumable results, leaderboard files."""
     from .competitions import load_competition
     from .harness.compete import compete as run_compete
-    from .leaderboard import rich_tables
 
     reg = _registry()
     comp = load_competition(competition)
@@ -236,8 +236,7 @@ def compete(
     if as_json:
         _emit_json(outcome.board)
     else:
-        for t in rich_tables(outcome.board):
-            out.print(t)
+        _print_board(outcome.board, wide)
         if outcome.files:
             out.print(f"wrote {outcome.files[0]} and {outcome.files[1]}; results in {res_path}", markup=False)
 
@@ -246,9 +245,13 @@ def compete(
 def leaderboard_cmd(
     results: Path = typer.Argument(Path("leaderboards/standard.results.jsonl"), help="a results file"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="also rewrite the .json and .md here"),
+    wide: bool = typer.Option(False, "--wide", help="every column (plugin, trials, resources, per-suite scores)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Re-render a leaderboard from a results file without rerunning anything."""
+    """Re-render a leaderboard from a results file without rerunning anything.
+
+    Entries' descriptions come from the results' meta file when it records them,
+    else from the installed plugins (an entry no longer installed has none)."""
     from . import leaderboard as lb
     from .harness.compete import meta_path
     from .harness.store import ResultsStore
@@ -260,14 +263,24 @@ def leaderboard_cmd(
         raise OptionError(f"results file {results} holds no records")
     mp = meta_path(results)
     meta = json.loads(mp.read_text()) if mp.exists() else lb.environment()
-    doc = lb.build(store.values(), meta)
+    descriptions = meta.pop("descriptions", None)
+    if descriptions is None:
+        descriptions = {e.name: e.description for e in _registry().all() if e.kind != "suite"}
+    doc = lb.build(store.values(), meta, descriptions)
     if out_dir is not None:
         lb.write(doc, out_dir)
     if as_json:
         _emit_json(doc)
     else:
-        for t in lb.rich_tables(doc):
-            out.print(t)
+        _print_board(doc, wide)
+
+
+def _print_board(doc: dict[str, Any], wide: bool) -> None:
+    """The board's tables; soft_wrap off so captions and descriptions wrap at the width."""
+    from .leaderboard import rich_tables
+
+    for t in rich_tables(doc, wide):
+        out.print(t, soft_wrap=False)
 
 
 @app.command()

@@ -56,6 +56,9 @@ class Competition(BaseModel):
     seed: int = Field(ge=0)
     time_limit_s: float = Field(120.0, gt=0)
     memory_mb: int = Field(2048, ge=64)
+    rank_by: Literal["solved", "top_equivalent"] = Field(
+        "solved", description="the measure the board ranks by: solved (the truth held, the paper's) or "
+                              "top_equivalent (the top map predicts every observation; see topobench.leaderboard)")
     tracks: list[Track]
 
 

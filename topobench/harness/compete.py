@@ -119,7 +119,8 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     mp.parent.mkdir(parents=True, exist_ok=True)
     mp.write_text(json.dumps(env, indent=1) + "\n")
     records = [store.get(t.key) for t in tasks]
-    board = leaderboard.build([r for r in records if r is not None], env)
+    descriptions = {e.name: e.description for e in reg.all() if e.kind != "suite"}
+    board = leaderboard.build([r for r in records if r is not None], env, descriptions, comp.rank_by)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None
     return CompeteOutcome(board, len(todo), skipped, failed, files)
 
