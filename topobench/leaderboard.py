@@ -301,9 +301,6 @@ class Column:
     right: bool = True
     note: str = ""  #: what the header does not say, e.g. "[95% interval], ranked by"
 
-    def explain(self) -> str:
-        return f"{self.header}{' ' + self.note if self.note else ''}: {self.legend}"
-
 
 _MEASURES = {"solved": "the true map held at the end",
              "top_equivalent": "the top map predicts every observation from the anchored start"}
@@ -334,7 +331,7 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
     cols.append(Column("rank-1", "the true map ranked first", lambda i, r: f"{r['rank1']:.2f}"))
     if standing:
         cols.append(Column("trials", "over all suites", lambda i, r: str(r["trials"])))
-        cols += [Column(s, f"the {label} fraction on suite {s}", lambda i, r, s=s: _fmt(r["per_suite"].get(s), ".2f"),
+        cols += [Column(s, f"the {label} fraction on that suite", lambda i, r, s=s: _fmt(r["per_suite"].get(s), ".2f"),
                         wide=True) for s in suite_names]
     else:
         cols.append(Column("trials", "worlds x seeds per world", lambda i, r: str(r["trials"]), wide=True))
@@ -369,6 +366,17 @@ _UNIDENT = ("a smaller map produces exactly the same observations from the ancho
             "is held or ranked first only by luck of N and tie order, and top-eq counts that smaller map as right")
 
 
+def _legend(cols: list[Column]) -> list[str]:
+    """One phrase per column, consecutive columns that mean the same (the per-suite ones) as one."""
+    from itertools import groupby
+
+    out = []
+    for (note, legend), group in groupby(cols, key=lambda c: (c.note, c.legend)):
+        heads = [c.header for c in group]
+        out.append(f"{', '.join(heads)}{' ' + note if note else ''}: {legend}")
+    return out
+
+
 def captions(doc: dict[str, Any], track: str, suite: str | None, cols: list[Column],
              rows: list[dict[str, Any]]) -> list[str]:
     """The sentences under a table: ranking rule (in full under a track's first table),
@@ -392,22 +400,27 @@ def captions(doc: dict[str, Any], track: str, suite: str | None, cols: list[Colu
     bad = _unidentifiable(doc, doc["tracks"][track] if suite is None else [suite])
     if bad:
         out.append(f"Unidentifiable worlds ({', '.join(bad)}): {_UNIDENT}.")
-    out.append("Columns (fractions of trials): " + "; ".join(c.explain() for c in cols) + ".")
+    out.append("Columns (fractions of trials): " + "; ".join(_legend(cols)) + ".")
     return out
 
 
-def _title(doc: dict[str, Any], track: str, suite: str | None) -> str:
-    head = f"{doc['competition']} v{doc['version']} — track {track}"
+def _detail(doc: dict[str, Any], track: str, suite: str | None) -> str:
+    """What a table covers: the track's fixed settings, or a suite's worlds (seeds, unidentifiable)."""
+    settings = doc["rules"][track]["settings"]
     if suite is None:
-        return f"{head} — overall standing ({doc['rules'][track]['settings']})"
+        return settings
     meta = doc["suites"].get(suite, {})
     rows = doc["tracks"][track][suite]
     trials = max((r["trials"] for r in rows), default=0)
     worlds = max((r["worlds"] for r in rows), default=0)
     extra = f", {trials // worlds} seeds each" if worlds and trials > worlds else ""
     unid = f", {meta['unidentifiable']} unidentifiable" if meta.get("unidentifiable") else ""
-    settings = f"; {doc['rules'][track]['settings']}" if len(doc["tracks"][track]) == 1 else ""
-    return f"{head} — suite {suite} ({worlds} worlds{extra}{unid}{settings})"
+    return f"{worlds} worlds{extra}{unid}" + (f"; {settings}" if len(doc["tracks"][track]) == 1 else "")
+
+
+def _title(doc: dict[str, Any], track: str, suite: str | None) -> str:
+    where = "overall standing" if suite is None else f"suite {suite}"
+    return f"{doc['competition']} v{doc['version']} — track {track} — {where} ({_detail(doc, track, suite)})"
 
 
 def _tables(doc: dict[str, Any], wide: bool) -> Iterable[tuple[str, str | None, list[Column], list[dict]]]:
@@ -477,7 +490,7 @@ def markdown(doc: dict[str, Any]) -> str:
         lines.append(f"- `{s}` v{m['version']} sha256 `{m['sha256']}`{unid}")
     for track, suite, cols, rows in _tables(doc, wide=True):
         where = "overall standing" if suite is None else f"suite `{suite}`"
-        lines += ["", f"## Track {track}, {where}", "", _title(doc, track, suite).split(" — ", 1)[1], ""]
+        lines += ["", f"## Track {track}, {where}", "", f"*{_detail(doc, track, suite)}*", ""]
         lines += _md_table(cols, rows)
         for sentence in captions(doc, track, suite, cols, rows):
             lines += ["", sentence]
