@@ -279,7 +279,7 @@ def _print_board(doc: dict[str, Any], wide: bool) -> None:
     """The board's tables; soft_wrap off so captions and descriptions wrap at the width."""
     from .leaderboard import rich_tables
 
-    for t in rich_tables(doc, wide):
+    for t in rich_tables(doc, wide, out.width):
         out.print(t, soft_wrap=False)
 
 

@@ -300,6 +300,7 @@ class Column:
     wide: bool = False
     right: bool = True
     note: str = ""  #: what the header does not say, e.g. "[95% interval], ranked by"
+    drop: int = 0  #: dropped (highest first) when the table is wider than the terminal; 0: never
 
 
 _MEASURES = {"solved": "the true map held at the end",
@@ -323,14 +324,16 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
                note="[95% interval], ranked by"),
     ]
     if measure != "solved" or halting:
-        cols.append(Column("solved", _MEASURES["solved"] + " (the paper's measure)", lambda i, r: f"{r['solved']:.2f}"))
+        cols.append(Column("solved", _MEASURES["solved"] + " (the paper's measure)", lambda i, r: f"{r['solved']:.2f}",
+                           drop=4))
     if measure != "top_equivalent" and any(r["top_equivalent"] is not None for r in rows):
-        cols.append(Column("top-eq", _MEASURES["top_equivalent"], lambda i, r: _fmt(r["top_equivalent"], ".2f")))
+        cols.append(Column("top-eq", _MEASURES["top_equivalent"], lambda i, r: _fmt(r["top_equivalent"], ".2f"),
+                           drop=4))
     if halting:
-        cols.append(Column("halted", "halted before the step cap", lambda i, r: f"{r['halted']:.2f}"))
-    cols.append(Column("rank-1", "the true map ranked first", lambda i, r: f"{r['rank1']:.2f}"))
+        cols.append(Column("halted", "halted before the step cap", lambda i, r: f"{r['halted']:.2f}", drop=3))
+    cols.append(Column("rank-1", "the true map ranked first", lambda i, r: f"{r['rank1']:.2f}", drop=5))
     if standing:
-        cols.append(Column("trials", "over all suites", lambda i, r: str(r["trials"])))
+        cols.append(Column("trials", "over all suites", lambda i, r: str(r["trials"]), drop=2))
         cols += [Column(s, f"the {label} fraction on that suite", lambda i, r, s=s: _fmt(r["per_suite"].get(s), ".2f"),
                         wide=True) for s in suite_names]
     else:
@@ -338,7 +341,7 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
         cost = rule["cost"]
         spent = "steps until the stop" if halting else "steps to edge coverage (trials that reached it)"
         cols.append(Column(cost.replace("_", " "), f"median {spent}", lambda i, r: _with_ci(r[cost], r["cost_ci"], ".0f"),
-                           right=False, note="[95% interval]"))
+                           right=False, note="[95% interval]", drop=1))
         if halting:
             cols.append(Column("median cover", "median steps to edge coverage (trials that reached it)",
                                lambda i, r: _fmt(r["median_cover"], ".0f"), wide=True))
@@ -358,7 +361,7 @@ def _unidentifiable(doc: dict[str, Any], suites: Iterable[str]) -> list[str]:
     for s in suites:
         meta = doc["suites"].get(s, {})
         if meta.get("unidentifiable"):
-            out.append(f"{s} {meta['unidentifiable']} of {meta['worlds']}")
+            out.append(f"{s}: {meta['unidentifiable']} of {meta['worlds']}")
     return out
 
 
@@ -378,7 +381,7 @@ def _legend(cols: list[Column]) -> list[str]:
 
 
 def captions(doc: dict[str, Any], track: str, suite: str | None, cols: list[Column],
-             rows: list[dict[str, Any]]) -> list[str]:
+             rows: list[dict[str, Any]], hidden: Sequence[Column] = ()) -> list[str]:
     """The sentences under a table: ranking rule (in full under a track's first table),
     interval methods, unidentifiable worlds, and a legend of every column."""
     rule = doc["rules"][track]
@@ -400,7 +403,9 @@ def captions(doc: dict[str, Any], track: str, suite: str | None, cols: list[Colu
     bad = _unidentifiable(doc, doc["tracks"][track] if suite is None else [suite])
     if bad:
         out.append(f"Unidentifiable worlds ({', '.join(bad)}): {_UNIDENT}.")
-    out.append("Columns (fractions of trials): " + "; ".join(_legend(cols)) + ".")
+    out.append("Columns (fractions of trials): " + "; ".join(_legend(cols)) + "."
+               + (f" Hidden at this width: {', '.join(c.header for c in hidden)} (--wide shows every column)."
+                  if hidden else ""))
     return out
 
 
@@ -441,22 +446,60 @@ def _descriptions(doc: dict[str, Any], track: str) -> list[tuple[str, str]]:
     return [(n, doc["descriptions"][n]) for n in names if doc.get("descriptions", {}).get(n)]
 
 
-def rich_tables(doc: dict[str, Any], wide: bool = False) -> list[Any]:
+def _rich_table(cols: list[Column], rows: list[dict[str, Any]]) -> Table:
+    from rich import box
+
+    t = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
+    for c in cols:
+        t.add_column(c.header, justify="right" if c.right else "left", no_wrap=c.header == "entry")
+    for i, r in enumerate(rows, 1):
+        t.add_row(*(c.cell(i, r) for c in cols))
+    return t
+
+
+def _fitted(cols: list[Column], rows: list[dict[str, Any]], width: int | None) -> tuple[Table, list[Column]]:
+    """The table, dropping columns (highest ``drop`` first) until it fits ``width`` without
+    wrapping a row; returns it and the dropped columns."""
+    from rich.console import Console
+
+    hidden: list[Column] = []
+    t = _rich_table(cols, rows)
+    if width is None:
+        return t, hidden
+    measure = Console(width=10_000)
+    for c in sorted((c for c in cols if c.drop), key=lambda c: -c.drop):
+        if measure.measure(t).maximum <= width:
+            break
+        hidden.append(c)
+        t = _rich_table([k for k in cols if k not in hidden], rows)
+    return t, hidden
+
+
+def rich_tables(doc: dict[str, Any], wide: bool = False, width: int | None = None) -> list[Any]:
     """The board as rich renderables: per track its standing and the entries'
     descriptions, then per-suite tables, each followed by its rule, intervals and
-    legend.  Print them with ``soft_wrap=False`` so text wraps at the console's width."""
-    from rich import box
+    legend.  With ``width`` (the terminal's) and not ``wide``, columns the table cannot
+    fit are left out and named.  Print with ``soft_wrap=False`` so text wraps at the width."""
     from rich.text import Text
 
+    fit = None if wide else width
+    # a track's suite tables share their columns, so they hide the same ones: fit all their rows at once
+    pooled: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    for track, suite, cols, rows in _tables(doc, wide):
+        if suite is not None:
+            pooled[track] += rows
+    hide = {track: [c.header for c in _fitted(cols, pooled[track], fit)[1]]
+            for track, suite, cols, rows in _tables(doc, wide) if suite is not None}
     out: list[Any] = []
     for track, suite, cols, rows in _tables(doc, wide):
         out.append(Text(_title(doc, track, suite), style="bold"))
-        t = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
-        for c in cols:
-            t.add_column(c.header, justify="right" if c.right else "left", no_wrap=c.header == "entry")
-        for i, r in enumerate(rows, 1):
-            t.add_row(*(c.cell(i, r) for c in cols))
-        out += [t, *(Text(c) for c in captions(doc, track, suite, cols, rows))]
+        if suite is None:
+            t, hidden = _fitted(cols, rows, fit)
+        else:
+            hidden = [c for c in cols if c.header in hide[track]]
+            t = _rich_table([c for c in cols if c not in hidden], rows)
+        shown = [c for c in cols if c not in hidden]
+        out += [t, *(Text(c) for c in captions(doc, track, suite, shown, rows, hidden))]
         described = _descriptions(doc, track)
         if (suite is None or len(doc["tracks"][track]) == 1) and described:
             g = Table.grid(padding=(0, 2))
