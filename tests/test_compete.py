@@ -230,7 +230,7 @@ def test_leaderboard_arithmetic():
     lo, hi = a["solved_ci"]
     assert 0.0 <= lo < 0.5 < hi <= 1.0
     assert rows[2]["rank1"] == 0.25
-    assert rows[0]["solved_ci"] == [1.0, 1.0]
+    assert rows[0]["solved_ci"] == [pytest.approx(0.025 ** 0.5), 1.0]  # exact (Clopper-Pearson) at 2 of 2
     assert leaderboard.build(recs, {"date": "x"}) == doc  # the bootstrap is seeded
     md = leaderboard.markdown(doc)
-    assert "| 1 | c | p 9 | 2 | 1.00 [1.00, 1.00] |" in md
+    assert "| 1 | c | p 9 | 1.00 [0.16, 1.00] | 1.00 | 2 | 6 [5, 7] |" in md

@@ -41,6 +41,20 @@ def test_summary_arithmetic_and_the_report_row():
     assert exp.paper in text and "| s | 4 | 0.75 |" in text
 
 
+def test_trials_sharing_worlds_get_a_world_level_interval_named_in_the_report():
+    exp = EXPERIMENTS["table2"]
+    # 6 worlds x 4 seeds, a world's seeds all alike: as informative as about 6 trials, not 24
+    recs = [{"labels": {"suite": "s"}, "spec": {"world": f"s:{w}"},
+             "result": {"status": "ok", "solved": w % 2 == 0, "rank": 1, "cover_step": 10, "wall_s": 0.1}}
+            for w in range(6) for _ in range(4)]
+    [row] = summarise(exp, recs)
+    [flat] = summarise(exp, [{**r, "spec": {"world": f"s:{i}"}} for i, r in enumerate(recs)])
+    assert row["methods"] == ["clustered"] and flat["methods"] == ["exact"]
+    assert row["ci"][1] - row["ci"][0] > 1.5 * (flat["ci"][1] - flat["ci"][0])
+    text = section(exp, True, [row], None, None)
+    assert "*Intervals* (95%, the `ci` columns): Clopper-Pearson on the effective sample size" in text
+
+
 def test_quick_grids_are_smaller_and_keys_unique():
     for exp in EXPERIMENTS.values():
         quick, full = tasks_of(exp, True), tasks_of(exp, False)

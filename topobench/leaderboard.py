@@ -59,15 +59,6 @@ TRACK_ORDER = ("strategies", "managers", "halting")  #: as the competitions list
 _LABEL = {"solved": "solved", "top_equivalent": "top-eq"}
 
 
-def mean_ci(values: Sequence[float]) -> tuple[float, float]:
-    """95% interval of the mean of independent values (booleans: the exact binomial
-    interval of the fraction); see :mod:`topobench.intervals` for trials sharing worlds."""
-    if values and all(isinstance(v, (bool, np.bool_)) for v in values):
-        return tuple(intervals.proportion([bool(v) for v in values]).pair())  # type: ignore[return-value]
-    iv = intervals.mean(values)
-    return (iv.low, iv.high)
-
-
 @dataclass(frozen=True)
 class Rule:
     """How one track scores and ranks its trials."""

@@ -12,7 +12,8 @@ from rich.console import Console
 from ..harness.compete import run_with_progress
 from ..harness.isolation import Limits
 from ..harness.store import ResultsStore
-from ..leaderboard import environment, mean_ci
+from .. import intervals
+from ..leaderboard import environment
 from . import EXPERIMENTS, Experiment, tasks_of
 
 LIMITS = Limits(time_limit_s=900, memory_mb=3072)
@@ -30,37 +31,49 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
     return [rec for t in tasks if (rec := store.get(t.key)) is not None]
 
 
-def _aggregate(name: str, results: list[dict[str, Any]]) -> dict[str, Any]:
+def _aggregate(name: str, results: list[dict[str, Any]], worlds: list[Any] | None = None) -> dict[str, Any]:
     """Columns for one measure over a group: a boolean's fraction (``name``, with
-    ``name_ci``) over every trial that measured it; a number's mean (with
-    ``name_ci``), sd, median and max over the trials where it is not None (e.g.
-    N needed, when found)."""
-    values = [(r.get("measures") or {}).get(name) for r in results]
+    ``name_ci``) over every trial that measured it; a number's mean (with ``name_ci``),
+    sd, median and max over the trials where it is not None (e.g. N needed, when
+    found).  Intervals as :mod:`topobench.intervals`, over ``worlds`` (one label per
+    result) when trials share them."""
+    labels = list(range(len(results))) if worlds is None else worlds
+    pairs = [(w, (r.get("measures") or {}).get(name)) for w, r in zip(labels, results)]
+    values = [v for _, v in pairs]
     if any(isinstance(v, bool) for v in values):
-        flags = [bool(v) for v in values if v is not None]
-        lo, hi = mean_ci(flags)
-        return {name: sum(flags) / len(flags), f"{name}_ci": [lo, hi]} if flags else {}
-    nums = [float(v) for v in values if v is not None]
-    if not nums:
+        kept = [(w, bool(v)) for w, v in pairs if v is not None]
+        if not kept:
+            return {}
+        iv = intervals.proportion([v for _, v in kept], [w for w, _ in kept])
+        return {name: sum(v for _, v in kept) / len(kept), f"{name}_ci": iv.pair(), "_methods": {iv.method}}
+    kept_n = [(w, float(v)) for w, v in pairs if v is not None]
+    if not kept_n:
         return {}
-    return {name: statistics.fmean(nums), f"{name}_ci": list(mean_ci(nums)),
+    nums = [v for _, v in kept_n]
+    iv = intervals.mean(nums, [w for w, _ in kept_n])
+    return {name: statistics.fmean(nums), f"{name}_ci": iv.pair(), "_methods": {iv.method},
             f"{name}_sd": statistics.stdev(nums) if len(nums) > 1 else 0.0,
             f"{name}_median": statistics.median(nums), f"{name}_max": max(nums)}
 
 
 def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    groups: dict[tuple, list[dict[str, Any]]] = defaultdict(list)
-    for rec in records:
+    """One row per group; ``methods`` names the interval methods its CIs used."""
+    groups: dict[tuple, list[tuple[Any, dict[str, Any]]]] = defaultdict(list)
+    for i, rec in enumerate(records):
         labels = rec["labels"]
-        groups[tuple((k, labels[k]) for k in exp.group_by if k in labels)].append(rec["result"])
+        world = (rec.get("spec") or {}).get("world", i)  # records without a spec: each trial its own world
+        groups[tuple((k, labels[k]) for k in exp.group_by if k in labels)].append((world, rec["result"]))
     rows = []
-    for key, results in groups.items():
+    for key, trials in groups.items():
+        results = [r for _, r in trials]
+        worlds = [w for w, _ in trials]
         solved = [bool(r["solved"]) for r in results]
         covers = [r["cover_step"] for r in results if r.get("cover_step") is not None]
-        lo, hi = mean_ci(solved)
+        iv = intervals.proportion(solved, worlds)
         n_solved = sum(solved)
+        measured = [_aggregate(m, results, worlds) for m in exp.measures]
         rows.append({
-            **dict(key), "trials": len(results), "solved": n_solved / len(results), "ci": [lo, hi],
+            **dict(key), "trials": len(results), "solved": n_solved / len(results), "ci": iv.pair(),
             "solved_count": n_solved,
             "rank1_of_solved": (sum(r.get("rank") == 1 for r in results) / n_solved) if n_solved else None,
             "median_cover": statistics.median(covers) if covers else None,
@@ -68,7 +81,8 @@ def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, 
             "wall_s": statistics.mean(r.get("wall_s", 0.0) for r in results),
             "failures": {s: sum(r["status"] == s for r in results) for s in sorted({r["status"] for r in results})
                          if s != "ok"},
-            **{k: v for m in exp.measures for k, v in _aggregate(m, results).items()},
+            **{k: v for m in measured for k, v in m.items() if k != "_methods"},
+            "methods": sorted({iv.method}.union(*(m.get("_methods", set()) for m in measured))),
         })
     return rows
 
@@ -167,10 +181,10 @@ DIFFERENCES: dict[str, str] = {
               "the first 12 solved trials with rank 2: in 9 the model ranked above it is another closed 10-vertex "
               "model, an exact tie in h_w that our tie rule (parent rank, then candidate order) puts first, and in "
               "3 a 9-vertex open model, which the heuristic prefers by design.  The paper does not say how it "
-              "breaks ties.  The solved fraction (0.74 against 0.70) is outside the per-trial CI but not "
-              "beyond what the world sample allows: our 10 000 trials are 100 worlds x 100 seeds, and per-world "
-              "solved fractions range from 0.32 (10th percentile) to 1.0 (90th), so a bootstrap over the 100 "
-              "worlds gives [0.68, 0.79], which holds the paper's 0.70.",
+              "breaks ties.  The solved fraction (0.74 against 0.70) would be outside an interval that "
+              "counted the trials as independent, but our 10 000 trials are 100 worlds x 100 seeds and per-world "
+              "solved fractions range from 0.32 (10th percentile) to 1.0 (90th), so the interval, which resamples "
+              "worlds, is about [0.68, 0.79] and holds the paper's 0.70.",
     "table4": "Fewer 30-node graphs solved than the paper at every sigma, for the reason given under Fig. 17 (the "
               "feature sets of 30 vertices contain close singleton pairs far more often at a variance of sigma "
               "than at a standard deviation of sigma); at sigma = 256 (standard deviation 16) 3 of 8 runs survive "
@@ -211,6 +225,9 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
         lines.append("| " + " | ".join(_cell(r.get(c), c) for c in cols) + " |")
     if image is not None:
         lines += ["", f"![{exp.name}]({image.relative_to(report_dir).as_posix()})"]
+    methods = sorted({m for r in rows for m in r.get("methods", ())})
+    if methods:
+        lines += ["", f"*Intervals* (95%, the `ci` columns): " + "; ".join(intervals.METHODS[m] for m in methods) + "."]
     if exp.name in NOTES:
         lines += ["", f"*How measured:* {NOTES[exp.name]}"]
     if exp.name in DIFFERENCES:
@@ -223,7 +240,10 @@ def write_report(sections: list[str], path: Path) -> Path:
     head = ["# The paper's experiments, reproduced", "",
             f"Generated {env['date']} by topobench {env['topobench']} (Python {env['python']}, numpy {env['numpy']}, "
             f"{env['platform']}, {env['cpus']} CPUs) with `topobench reproduce`.  Solved = the true map retained at "
-            "the end (anchored, rotation-preserving match); intervals are 95% bootstrap CIs.", ""]
+            "the end (anchored, rotation-preserving match).  Intervals are 95%: a fraction's exact binomial "
+            "(Clopper-Pearson) interval, or, where trials share worlds (several seeds per world), Clopper-Pearson on "
+            "the effective sample size from a bootstrap over worlds (Korn-Graubard); a mean's seeded percentile "
+            "bootstrap, over worlds where trials share them.  Each table names the methods it used.", ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(head) + "\n" + "\n".join(sections))
     return path
