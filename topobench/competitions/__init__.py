@@ -5,7 +5,14 @@ one kind against fixed suites, with everything else held fixed:
 
 * ``strategies`` — every registered strategy with the reference manager;
 * ``managers`` — every registered manager (default options) with one strategy
-  (LBE p = 0.99); memory matters most here.
+  (LBE p = 0.99); memory matters most here;
+* ``halting`` — every strategy under a ``halt`` stop rule, scored only when it
+  halts before the cap.
+
+``rank_by`` is the measure the board ranks by (see :mod:`topobench.leaderboard`):
+``solved``, the paper's, or ``top_equivalent``, which stays meaningful on worlds
+a smaller map explains exactly.  It changes no trial, so it is not part of a
+record's key.
 
 Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
 Trial seeds are common to all entries of a track (common random numbers): the
