@@ -22,6 +22,7 @@ import pytest
 from scipy import stats
 
 from topobench import intervals, leaderboard
+from topobench.competitions import load_competition
 from topobench.harness.store import ResultsStore
 
 from helpers import ROOT, run_cli
@@ -138,17 +139,18 @@ def _top_eq_records(with_field: bool = True) -> list[dict]:
     equivalent map first (top-eq) only once; "predictor" loses the truth twice but
     its top map always predicts every observation."""
     recs = []
+    std = {"competition": "standard", "version": load_competition("standard").version}
     for w in range(4):
         extra = {"identifiable": False, "top_equivalent": w == 0} if with_field else {}
-        recs.append(rec("holder", w, competition="standard", version="2", rank=2, cover_step=50, **extra))
+        recs.append(rec("holder", w, **std, rank=2, cover_step=50, **extra))
         extra = {"identifiable": False, "top_equivalent": True} if with_field else {}
-        recs.append(rec("predictor", w, competition="standard", version="2", solved=w < 2, rank=None,
-                        cover_step=80, **extra))
+        recs.append(rec("predictor", w, **std, solved=w < 2, rank=None, cover_step=80, **extra))
     return recs
 
 
 def test_standard_headline_ranks_by_top_equivalent_and_old_results_fall_back_to_solved():
-    doc = leaderboard.build(_top_eq_records(), {"date": "x"})  # standard v2 is shipped with rank_by top_equivalent
+    assert load_competition("standard").rank_by == "top_equivalent"
+    doc = leaderboard.build(_top_eq_records(), {"date": "x"})  # rank_by from the shipped competition
     assert doc["rank_by"] == "top_equivalent" and doc["rules"]["strategies"]["measure"] == "top_equivalent"
     rows = doc["tracks"]["strategies"]["s1"]
     assert [r["entry"] for r in rows] == ["predictor", "holder"]
@@ -180,6 +182,23 @@ def test_overall_standing_is_the_mean_of_per_suite_fractions():
     assert a["per_suite"] == {"big": 0.9, "small": 0.0} and a["methods"]["score"] == "stratified"
     lo, hi = a["score_ci"]
     assert lo < 0.45 < hi
+
+
+def test_unidentifiable_worlds_are_counted_per_table():
+    recs = [rec("a", w, identifiable=w not in (3, 4), top_equivalent=True) for w in range(6)]
+    recs += [rec("a", w, track="halting", halted=True, identifiable=True, top_equivalent=True) for w in range(3)]
+    doc = leaderboard.build(recs, {"date": "x"})
+    assert doc["suites"]["s1"]["unidentifiable"] == 2 and doc["suites"]["s1"]["worlds"] == 6
+    assert doc["tracks"]["strategies"]["s1"][0]["unidentifiable"] == 2
+    assert doc["tracks"]["halting"]["s1"][0]["unidentifiable"] == 0  # its 3 worlds are identifiable
+    md = leaderboard.markdown(doc)
+    assert "*6 worlds, 2 unidentifiable; manager hma n=100, stop cover:20000*" in md and "Unidentifiable worlds (s1: 2 of 6)" in md
+    assert "*3 worlds; manager hma n=100, stop halt:3000*" in md
+    assert md.count("Unidentifiable worlds") == 1
+    # without the field (older results) nothing is claimed
+    old = leaderboard.build([rec("a", w) for w in range(6)], {"date": "x"})
+    assert old["tracks"]["strategies"]["s1"][0]["unidentifiable"] is None
+    assert "nidentifiable" not in leaderboard.markdown(old).split("Suites:")[1]
 
 
 def test_failures_are_spelled_out():

@@ -128,8 +128,10 @@ def entry_row(entry: str, plugin: str, version: str, trials: list[tuple[Any, dic
     covers = [r["cover_step"] for r in results if r.get("cover_step") is not None]
     steps = [r.get("steps", 0) for r in results]
     rss = [r["peak_rss"] for r in results if r.get("peak_rss")]
+    known = all(r.get("identifiable") is not None for r in results)
     return {
         "entry": entry, "plugin": plugin, "version": version, "trials": n, "worlds": len(set(worlds)),
+        "unidentifiable": len({w for w, r in trials if r.get("identifiable") is False}) if known else None,
         "score": s, "score_ci": s_ci.pair(), "score_count": sum(score),
         "solved": solved_frac, "solved_ci": solved_ci.pair(), "solved_count": sum(solved),
         "top_equivalent": None if top_eq is None else sum(top_eq) / n,
@@ -347,13 +349,16 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
     return cols
 
 
-def _unidentifiable(doc: dict[str, Any], suites: Iterable[str]) -> list[str]:
-    out = []
-    for s in suites:
-        meta = doc["suites"].get(s, {})
-        if meta.get("unidentifiable"):
-            out.append(f"{s}: {meta['unidentifiable']} of {meta['worlds']}")
-    return out
+def _worlds_of(rows: list[dict[str, Any]]) -> tuple[int, int]:
+    """(worlds, unidentifiable worlds) a suite table covers (rows of one suite share its worlds)."""
+    return (max((r["worlds"] for r in rows), default=0),
+            max((r["unidentifiable"] or 0 for r in rows), default=0))
+
+
+def _unidentifiable(doc: dict[str, Any], track: str, suites: Iterable[str]) -> list[str]:
+    """``suite: k of n`` for each suite whose worlds in this track include unidentifiable ones."""
+    counts = {s: _worlds_of(doc["tracks"][track][s]) for s in suites}
+    return [f"{s}: {bad} of {n}" for s, (n, bad) in counts.items() if bad]
 
 
 _UNIDENT = ("a smaller map produces exactly the same observations from the anchored start, so there the truth "
@@ -391,7 +396,7 @@ def captions(doc: dict[str, Any], track: str, suite: str | None, cols: list[Colu
     text = "; ".join(f"{what}: " + ", ".join(METHODS[m] for m in methods[part])
                      for part, what in (("score", "fractions"), ("cost", "medians")) if methods[part])
     out.append(f"{int(CONFIDENCE * 100)}% intervals in brackets — {text}.")
-    bad = _unidentifiable(doc, doc["tracks"][track] if suite is None else [suite])
+    bad = _unidentifiable(doc, track, doc["tracks"][track] if suite is None else [suite])
     if bad:
         out.append(f"Unidentifiable worlds ({', '.join(bad)}): {_UNIDENT}.")
     out.append("Columns (fractions of trials): " + "; ".join(_legend(cols)) + "."
@@ -405,12 +410,11 @@ def _detail(doc: dict[str, Any], track: str, suite: str | None) -> str:
     settings = doc["rules"][track]["settings"]
     if suite is None:
         return settings
-    meta = doc["suites"].get(suite, {})
     rows = doc["tracks"][track][suite]
     trials = max((r["trials"] for r in rows), default=0)
-    worlds = max((r["worlds"] for r in rows), default=0)
+    worlds, bad = _worlds_of(rows)
     extra = f", {trials // worlds} seeds each" if worlds and trials > worlds else ""
-    unid = f", {meta['unidentifiable']} unidentifiable" if meta.get("unidentifiable") else ""
+    unid = f", {bad} unidentifiable" if bad else ""
     return f"{worlds} worlds{extra}{unid}" + (f"; {settings}" if len(doc["tracks"][track]) == 1 else "")
 
 
