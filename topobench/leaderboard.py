@@ -446,7 +446,7 @@ def _rich_table(cols: list[Column], rows: list[dict[str, Any]]) -> Table:
 
     t = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
     for c in cols:
-        t.add_column(c.header, justify="right" if c.right else "left", no_wrap=c.header == "entry")
+        t.add_column(c.header, justify="right" if c.right else "left", overflow="fold")
     for i, r in enumerate(rows, 1):
         t.add_row(*(c.cell(i, r) for c in cols))
     return t
