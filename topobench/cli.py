@@ -228,12 +228,12 @@ def compete(
     record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
     record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in each recording"),
+    wide: bool = typer.Option(False, "--wide", help="every column (plugin, trials, resources, per-suite scores)"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
     """Run a competition: isolated trials, resumable results, leaderboard files."""
     from .competitions import load_competition
     from .harness.compete import compete as run_compete
-    from .leaderboard import rich_tables
 
     reg = _registry()
     comp = load_competition(competition)
@@ -247,8 +247,7 @@ def compete(
     if as_json:
         _emit_json(outcome.board)
     else:
-        for t in rich_tables(outcome.board):
-            out.print(t)
+        _print_board(outcome.board, wide)
         if outcome.files:
             out.print(f"wrote {outcome.files[0]} and {outcome.files[1]}; results in {res_path}", markup=False)
     if outcome.files:
@@ -262,9 +261,13 @@ def leaderboard_cmd(
     results: Optional[Path] = typer.Argument(None, help="a results file (default: the leaderboard the last "
                                                          "`compete` in this folder wrote)"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="also rewrite the .json and .md here"),
+    wide: bool = typer.Option(False, "--wide", help="every column (plugin, trials, resources, per-suite scores)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Re-render a leaderboard from a results file without rerunning anything."""
+    """Re-render a leaderboard from a results file without rerunning anything.
+
+    Entries' descriptions come from the results' meta file when it records them,
+    else from the installed plugins (an entry no longer installed has none)."""
     from . import leaderboard as lb
     from .harness.compete import last_board
     from .jsonio import read_json
@@ -281,8 +284,15 @@ def leaderboard_cmd(
     if as_json:
         _emit_json(doc)
     else:
-        for t in lb.rich_tables(doc):
-            out.print(t)
+        _print_board(doc, wide)
+
+
+def _print_board(doc: dict[str, Any], wide: bool) -> None:
+    """The board's tables; soft_wrap off so captions and descriptions wrap at the width."""
+    from .leaderboard import rich_tables
+
+    for t in rich_tables(doc, wide, out.width):
+        out.print(t, soft_wrap=False)
 
 
 def _check_board_out(out_dir: Optional[Path], name: str, inputs: list[Path]) -> None:
@@ -323,7 +333,10 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise OptionError(f"results meta file {mp}: not a JSON object")
     _check_board_out(out_dir, names[0], [results, mp])
-    return lb.build(store.values(), meta)
+    descriptions = meta.pop("descriptions", None)
+    if descriptions is None:
+        descriptions = {e.name: e.description for e in _registry().all() if e.kind != "suite"}
+    return lb.build(store.values(), meta, descriptions)
 
 
 results_app = typer.Typer(no_args_is_help=True, help="Look after results files.")

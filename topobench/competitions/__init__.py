@@ -5,7 +5,14 @@ one kind against fixed suites, with everything else held fixed:
 
 * ``strategies`` — every registered strategy with the reference manager;
 * ``managers`` — every registered manager (default options) with one strategy
-  (LBE p = 0.99); memory matters most here.
+  (LBE p = 0.99); memory matters most here;
+* ``halting`` — every strategy under a ``halt`` stop rule, scored only when it
+  halts before the cap.
+
+``rank_by`` is the measure the board ranks by (see :mod:`topobench.leaderboard`):
+``solved``, the paper's, or ``top_equivalent``, which stays meaningful on worlds
+a smaller map explains exactly.  It changes no trial, so it is not part of a
+record's key.
 
 Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
 Trial seeds are common to all entries of a track (common random numbers): the
@@ -91,6 +98,9 @@ class Competition(BaseModel):
     seed: int = Field(ge=0, le=MAX_SEED)
     time_limit_s: float = Field(120.0, gt=0, le=MAX_TIME_LIMIT_S)
     memory_mb: int = Field(2048, ge=64, le=MAX_MEMORY_MB)
+    rank_by: Literal["solved", "top_equivalent"] = Field(
+        "solved", description="the measure the board ranks by: solved (the truth held, the paper's) or "
+                              "top_equivalent (the top map predicts every observation; see topobench.leaderboard)")
     tracks: list[Track] = Field(min_length=1)
 
     @model_validator(mode="after")

@@ -154,7 +154,8 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
     except OSError as exc:  # the results are stored; only the provenance file failed
         raise OptionError(f"cannot write {mp}: {exc.strerror or exc}; the results are in {results}") from None
     records = [store.get(t.key) for t in tasks]
-    board = leaderboard.build([r for r in records if r is not None], env)
+    descriptions = {e.name: e.description for e in reg.all() if e.kind != "suite"}
+    board = leaderboard.build([r for r in records if r is not None], env, descriptions, comp.rank_by)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None
     return CompeteOutcome(board, len(todo), skipped, failed, files)
 
