@@ -87,3 +87,11 @@ def pip_install_target(target: Path, *packages: Path) -> Path:
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
                     "--target", str(target), *map(str, packages)], check=True, capture_output=True, text=True)
     return target
+
+
+def run_package_tests(pkg: Path, work: Path) -> subprocess.CompletedProcess[str]:
+    """Install the plugin package ``pkg`` (into ``work/site``) and run its own tests against it."""
+    target = pip_install_target(work / "site", pkg)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
+                          capture_output=True, text=True, env=env, cwd=work)

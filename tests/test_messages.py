@@ -3,10 +3,7 @@ and the plugin template's own tests and README."""
 
 from __future__ import annotations
 
-import os
 import re
-import subprocess
-import sys
 import types
 
 from topobench.check import check_strategy
@@ -15,7 +12,7 @@ from topobench.protocols import TrialResult
 from topobench.recording import end_event
 from topobench.strategies.base import NoOptions
 
-from helpers import pip_install_target, run_cli
+from helpers import run_cli, run_package_tests
 
 
 def test_run_says_where_coverage_was_reached_or_that_it_was_not():
@@ -90,9 +87,6 @@ def test_the_template_tests_pass_whatever_options_the_strategy_has(tmp_path):
     assert not re.findall(r"\bturn\b", (pkg / "tests" / "test_topobench_my_step.py").read_text())
     readme = (pkg / "README.md").read_text()
     assert not re.findall(r"https?://", readme)  # the project is on no package index to link to
-    target = pip_install_target(tmp_path / "site", pkg)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
-    t = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
-                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    t = run_package_tests(pkg, tmp_path)
     assert t.returncode == 0, t.stdout + t.stderr
     assert "3 passed" in t.stdout

@@ -5,7 +5,6 @@ from __future__ import annotations
 import gc
 import inspect
 import os
-import subprocess
 import sys
 import textwrap
 import types
@@ -23,7 +22,7 @@ from topobench.robot import Robot
 from topobench.strategies.base import NoOptions
 from topobench.worlds.world import World
 
-from helpers import pip_install_target, plugin_package, run_cli
+from helpers import pip_install_target, plugin_package, run_cli, run_package_tests
 
 HOOKS = {name for name, f in vars(hookspecs).items() if callable(f) and hasattr(f, "topobench_spec")}
 
@@ -171,10 +170,7 @@ def test_new_plugin_package_installs_and_passes_its_tests(tmp_path):
     assert r.code == 0, r.err
     pkg = tmp_path / "topobench-my-walk"
     assert (pkg / "pyproject.toml").exists() and (pkg / "topobench_my_walk" / "__init__.py").exists()
-    target = pip_install_target(tmp_path / "site", pkg)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(target), os.environ.get("PYTHONPATH", "")])}
-    t = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
-                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    t = run_package_tests(pkg, tmp_path)
     assert t.returncode == 0, t.stdout + t.stderr
     assert "3 passed" in t.stdout
     again = run_cli("new-plugin", "my-walk", "--dir", str(tmp_path))
