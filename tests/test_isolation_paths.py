@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -88,6 +90,26 @@ def test_infrastructure_errors_survive_pickling():
     back = pickle.loads(pickle.dumps(InfrastructureError("preload", "the trial server could not preload")))
     assert isinstance(back, TopobenchError) and back.kind == "preload"
     assert str(back) == "the trial server could not preload"
+
+
+def _environ(pid: int) -> dict[str, str]:
+    raw = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+    return dict(kv.decode().partition("=")[::2] for kv in raw if kv)
+
+
+def test_the_forkserver_starts_with_a_safe_path_also_when_started_again():
+    from multiprocessing import forkserver
+
+    spec = TrialSpec(world="ci-tiny:1", strategy="bft", manager="hma", manager_options={"n": 5}, stop="steps:20")
+    assert run_isolated(spec)["status"] == "ok"
+    first = forkserver._forkserver._forkserver_pid
+    assert _environ(first).get("PYTHONSAFEPATH") == "1"
+    os.kill(first, signal.SIGKILL)
+    while Path(f"/proc/{first}/stat").read_text().split()[2] != "Z":  # dead, not yet reaped
+        time.sleep(0.01)
+    assert run_isolated(spec)["status"] == "ok"
+    second = forkserver._forkserver._forkserver_pid
+    assert second != first and _environ(second).get("PYTHONSAFEPATH") == "1"
 
 
 def test_the_forkserver_environment_does_not_leak_into_the_caller():

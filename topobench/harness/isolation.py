@@ -60,19 +60,20 @@ class Limits:
 
 
 def _context() -> Any:
+    """The forkserver context, its server running (started again if it died)."""
     global _CTX
     with _CTX_LOCK:
         if _CTX is None:
-            ctx = mp.get_context("forkserver")
-            ctx.set_forkserver_preload([PRELOAD])
-            _start_forkserver()
-            _CTX = ctx
+            _CTX = mp.get_context("forkserver")
+            _CTX.set_forkserver_preload([PRELOAD])
+        _ensure_forkserver()
     return _CTX
 
 
-def _start_forkserver() -> None:
-    """Start the forkserver with ``PYTHONSAFEPATH=1`` in its environment (only
-    there: this process's environment is restored at once)."""
+def _ensure_forkserver() -> None:
+    """Start the forkserver, unless it runs, with ``PYTHONSAFEPATH=1`` in its
+    environment (only there: this process's environment is restored at once).
+    Done here, not left to ``Process.start``, which would start it without."""
     from multiprocessing import forkserver
 
     saved = os.environ.get("PYTHONSAFEPATH")
@@ -187,10 +188,7 @@ def run_isolated(spec: TrialSpec, limits: Limits = Limits(), record: tuple[str, 
     os.close(fd)
     proc = ctx.Process(target=_child, args=(send, spec.model_dump_json(), limits.memory_mb, err_path, record, kind), daemon=True)
     try:
-        try:
-            proc.start()
-        except (OSError, EOFError) as exc:  # the forkserver died while preloading
-            raise InfrastructureError("preload", f"the trial server did not start: {one_line(exc)}") from None
+        proc.start()
         send.close()
         payload: dict[str, Any] | None = None
         if recv.poll(limits.time_limit_s):
