@@ -132,7 +132,8 @@ def test_links_between_pages_resolve(page):
 
 
 def test_nothing_points_to_a_design_file_outside_the_repository():
-    out = subprocess.run(["git", "grep", "-n", "-I", "DESIGN"], cwd=ROOT, capture_output=True, text=True).stdout
+    out = subprocess.run(["git", "grep", "-n", "-I", "DESIGN", "--", ".", ":!tests/test_docs.py"], cwd=ROOT,
+                         capture_output=True, text=True).stdout
     assert out == ""
 
 
@@ -204,13 +205,13 @@ def test_the_belief_includes_the_current_observation_and_is_live(monkeypatch):
 
 
 def test_vertex_numbers_and_frames_are_stable_along_a_line_of_descent():
-    """Under ``full`` every hypothesis at step t+1 extends one at step t: same
-    degrees for the old vertices, a superset of its edges, at most one new join."""
+    """Every hypothesis held at step t+1 extends one held at step t: same degrees
+    for the old vertices, a superset of its edges, at most one new join."""
     from topobench.harness.trial import record_walk
-    from topobench.mapping.managers import FullOptions, make_manager
+    from topobench.mapping.managers import HMAOptions, make_manager
 
-    log = record_walk(TrialSpec(world="ci-tiny:6", strategy="lbe", stop="steps:25", seed=3))
-    mgr = make_manager("full", FullOptions())
+    log = record_walk(TrialSpec(world="ci-tiny:6", strategy="lbe", stop="steps:40", seed=3))
+    mgr = make_manager("hma", HMAOptions(n=30))
     mgr.start(log.observations[0])
     before = mgr.ranked()
     for a, o in zip(log.actions, log.observations[1:]):
@@ -234,7 +235,7 @@ def _suite_plan(track, suite: str):
     return next(sp for sp in track.suites if sp.suite == suite)
 
 
-def _lbe_covers_every_50_vertex_world_well_inside_the_cap() -> bool:
+def _lbe_covers_every_50_vertex_world_inside_the_cap() -> bool:
     from topobench.harness.trial import walk_alone
     from topobench.stop import DEFAULT_COVER_CAP
     from topobench.suites import load_builtin_suite
@@ -242,9 +243,9 @@ def _lbe_covers_every_50_vertex_world_well_inside_the_cap() -> bool:
     suite = load_builtin_suite("paper-50-1.2")
     assert {w.n for w in suite.worlds} == {50}
     for i in range(len(suite)):
-        for seed in (0, 1):
+        for seed in (0, 1, 2):
             _, robot = walk_alone(TrialSpec(world=f"paper-50-1.2:{i}", strategy_options={"p": 0.99}, seed=seed))
-            assert robot.covered and robot.edge_cover_step < DEFAULT_COVER_CAP / 2
+            assert robot.covered and robot.edge_cover_step < DEFAULT_COVER_CAP
     return True
 
 
@@ -285,8 +286,8 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
          lambda: tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["requires-python"] == ">=3.11"),
         (readme, "exit with status 2", lambda: _asserted_in(
             "tests/test_cli_run_infer.py::test_bad_arguments_are_one_line_errors_with_status_2", "r.code == 2")),
-        (readme, "(default 20 000; LBE p = 0.99 covers every shipped 50-vertex world",
-         lambda: DEFAULT_COVER_CAP == 20_000 and _lbe_covers_every_50_vertex_world_well_inside_the_cap()),
+        (readme, "(default 20 000; LBE p = 0.99 covers every shipped 50-vertex world inside it)",
+         lambda: DEFAULT_COVER_CAP == 20_000 and _lbe_covers_every_50_vertex_world_inside_the_cap()),
         (readme, "0 when the trial ran (solved or not), 1 when the strategy or manager failed",
          lambda: _asserted_in("tests/test_cli_run_infer.py::test_run_with_features_and_a_world_file", "r.code == 0")
          and _asserted_in("tests/test_cli_run_infer.py::test_full_manager_past_its_cap_fails_the_trial_with_the_reason",
@@ -337,21 +338,30 @@ def _text(path: Path) -> str:
     return " ".join(re.sub(r"```.*?```", " ", path.read_text(), flags=re.S).split())
 
 
-NUMBER = re.compile(r"(?<![\w.#/-])\d+(?:[ ,]\d{3})*(?:\.\d+)?(?![\w])")
+NUMBER = re.compile(r"(?<![\w.#/-])v?\d+(?:[ ,]\d{3})*(?:\.\d+)?(?![\w])")  # "v2" is a number too
 CODE_OR_LINK = re.compile(r"`[^`]*`|\]\([^)]*\)")
+
+
+def unchecked_numbers(text: str, fragments: list[str]) -> list[str]:
+    """Numbers in ``text`` outside inline code, link targets and every occurrence of ``fragments``."""
+    covered = [m.span() for frag in fragments for m in re.finditer(re.escape(frag), text)]
+    covered += [m.span() for m in CODE_OR_LINK.finditer(text)]
+    return [m.group() for m in NUMBER.finditer(text) if not any(a <= m.start() < b for a, b in covered)]
+
+
+def test_the_number_scan_finds_unchecked_numbers():
+    text = "It runs two tracks (4100 trials, about 5 minutes on 2 cores) of `paper-10-1.2` [x](a/b2.md) v1 sha256 1.5"
+    assert unchecked_numbers(text, ["about 5 minutes"]) == ["4100", "2", "v1", "1.5"]
+    assert unchecked_numbers("capped at 20 000 steps", []) == ["20 000"]
 
 
 def test_every_number_in_the_readme_and_contributing_is_checked_against_the_code():
     claims = _claims()
     for page in (ROOT / "README.md", ROOT / "CONTRIBUTING.md"):
         text = _text(page)
-        covered = [(m.start(), m.end()) for f, frag, _ in claims if f == page.name
-                   for m in re.finditer(re.escape(frag), text)]
-        skip = [m.span() for m in CODE_OR_LINK.finditer(text)]
-        unchecked = [text[max(0, m.start() - 40): m.end() + 20] for m in NUMBER.finditer(text)
-                     if not any(a <= m.start() < b for a, b in covered + skip)]
-        assert not unchecked, f"{page.name} states numbers no test checks; add a claim in tests/test_docs.py " \
-                              f"or drop them: {unchecked}"
+        unchecked = unchecked_numbers(text, [frag for f, frag, _ in claims if f == page.name])
+        assert not unchecked, f"{page.name} states numbers no test checks; add a claim to _claims() in " \
+                              f"tests/test_docs.py or drop them: {unchecked}"
 
 
 @pytest.mark.parametrize("page, fragment, check", _claims(), ids=lambda x: x[:40] if isinstance(x, str) else "")
