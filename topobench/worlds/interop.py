@@ -127,7 +127,7 @@ def _node_features(g: nx.Graph, nodes: list[Hashable], source: str) -> list[list
         return None
     m = len(keys[0])
     for u, k in zip(nodes, keys):
-        if k != list(range(m)) or len(k) != m:
+        if k != list(range(m)):
             raise WorldError(f"{source}: node {u!r} has feature attributes {['feature_%d' % i for i in k]}; every "
                              f"node needs feature_0 .. feature_{m - 1} (the same M on every node)")
     try:
