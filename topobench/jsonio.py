@@ -51,12 +51,14 @@ class _Refused(Exception):
 
 def nesting_depth(value: Any) -> int:
     """How deeply arrays/objects nest in a parsed value (an iterative walk: no recursion)."""
-    deepest, stack = 0, [(value, 1)]
+    deepest = 0
+    stack = [(value, 1)] if isinstance(value, (list, dict)) else []
     while stack:
         v, d = stack.pop()
-        if isinstance(v, (list, dict)):
-            deepest = max(deepest, d)
-            stack.extend((x, d + 1) for x in (v.values() if isinstance(v, dict) else v))
+        deepest = max(deepest, d)
+        for x in v.values() if isinstance(v, dict) else v:
+            if isinstance(x, (list, dict)):
+                stack.append((x, d + 1))
     return deepest
 
 
