@@ -234,6 +234,8 @@ CASES: list[tuple[Any, ...]] = [
      "result.solved: Input should be a valid boolean", SUB),
     ("lb-steps-bool", ["leaderboard", "r.jsonl"], {"r.jsonl": json.dumps(_record(steps=True)) + "\n"},
      "result.steps: Input should be a valid integer"),
+    ("lb-steps-huge", ["leaderboard", "r.jsonl"], {"r.jsonl": json.dumps(_record(steps=10**30)) + "\n"},
+     "result.steps: Input should be less than or equal to 9223372036854775807"),
     ("lb-nan-wall", ["leaderboard", "r.jsonl"], {"r.jsonl": json.dumps(_record(wall_s=float("nan"))) + "\n"},
      "NaN is not a number"),
     ("lb-escaping-name", ["leaderboard", "r.jsonl", "--out", "o"],
@@ -442,3 +444,20 @@ def test_bounded_reader_accepts_what_the_shipped_files_hold():
     for name in ("standard", "paper"):
         assert len(ResultsStore(ROOT / "leaderboards" / f"{name}.results.jsonl", model=CompetitionRecord)) > 400
     assert os.path.getsize(STANDARD_RESULTS) > 0
+
+
+def test_a_result_the_reader_would_refuse_is_never_written(tmp_path):
+    """A manager reporting a non-finite time or a huge count cannot produce a
+    results line that poisons the file: the result itself is refused."""
+    from pydantic import ValidationError
+
+    from topobench.harness.store import ResultsStore
+    from topobench.protocols import TrialResult
+
+    for bad in ({"wall_s": float("nan")}, {"wall_s": float("inf")}, {"max_hypotheses": 2**64}):
+        with pytest.raises(ValidationError):
+            TrialResult(status="ok", **bad)
+    store = ResultsStore(tmp_path / "r.jsonl")
+    with pytest.raises(ValueError):
+        store.append({**_record(), "key": "a" * 64, "result": {"status": "ok", "wall_s": float("nan")}})
+    assert not (tmp_path / "r.jsonl").exists()

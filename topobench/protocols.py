@@ -24,6 +24,8 @@ MAX_OBSERVED_DEGREE = 1 << 20
 #: seeds are 64-bit
 MAX_SEED = 2**64 - 1
 
+#: a count or step number in a result: what a 64-bit signed integer holds
+Count = Annotated[int, Field(ge=0, le=2**63 - 1)]
 #: a feature value: finite, bounded, a JSON number (not a string)
 FeatureValue = Annotated[float, Field(strict=True, allow_inf_nan=False, ge=-MAX_FEATURE_ABS, le=MAX_FEATURE_ABS)]
 
@@ -195,15 +197,18 @@ class TrialResult(BaseModel):
     status: str
     solved: bool = False
     isomorphic: bool = False
-    rank: int | None = None
-    cover_step: int | None = None
-    vertex_cover_step: int | None = None
-    steps: int = 0
+    # Bounded, finite numbers: a result is written to a results file that the
+    # bounded reader must read back (a manager reporting wall_s = NaN or
+    # max_held = 10**5000 makes the trial an error, not an unreadable line).
+    rank: Count | None = None
+    cover_step: Count | None = None
+    vertex_cover_step: Count | None = None
+    steps: Count = 0
     halted: bool = False
     capped: bool = False
-    max_hypotheses: int = 0
-    peak_bytes: int = 0
-    wall_s: float = 0.0
+    max_hypotheses: Count = 0
+    peak_bytes: Count = 0
+    wall_s: float = Field(0.0, ge=0, allow_inf_nan=False)
     reason: str | None = None
     stderr_tail: str | None = None
     #: what a trial *kind* other than a plain trial measured (``topobench reproduce``'s

@@ -165,7 +165,8 @@ class ResultsStore:
         if self._torn_at is not None:
             raise TopobenchError(f"results file {self.path} ends in a torn line {self.torn_line}; "
                                  f"drop it first (drop_torn_line) or run {repair_hint(self.path)}")
-        line = (json.dumps(record, sort_keys=True, separators=(",", ":")) + "\n").encode()
+        # allow_nan=False: never write a line the bounded reader would refuse
+        line = (json.dumps(record, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n").encode()
         if self._needs_newline:
             line = b"\n" + line
         self.path.parent.mkdir(parents=True, exist_ok=True)
