@@ -187,6 +187,9 @@ def test_compete_on_a_pipe_is_readable(tmp_path):
     assert "running 6" in forced.out
     lb = run_cli("leaderboard", str(tmp_path / "r.jsonl"), "--json", env=ENV)
     assert lb.code == 0 and lb.json()["competition"] == "testcomp"
+    # compete stored the entries' descriptions beside the results, outside the environment
+    assert lb.json()["descriptions"]["random-walk"] == "uniform random walk over the non-reference edges (baseline)"
+    assert "descriptions" not in lb.json()["environment"]
 
 
 def test_bad_competition_inputs(tmp_path):

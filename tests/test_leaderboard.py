@@ -8,6 +8,7 @@ board under a pseudo-terminal at 100 and 120 columns.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import pty
 import re
@@ -290,6 +291,10 @@ def test_wide_board_and_descriptions_from_the_plugins(tmp_path):
     # random-walk is an installed plugin: its registry description is shown; the hand-made entry has none
     assert "uniform random walk over the non-reference edges (baseline)" in narrow.out
     assert LONG in narrow.out
+    # descriptions stored beside the results (as compete writes them) win over the installed plugins
+    (tmp_path / "r.jsonl.meta.json").write_text(json.dumps({"date": "then", "descriptions": {LONG: "told by meta"}}))
+    stored = run_cli("leaderboard", str(res), env=ENV)
+    assert "told by meta" in stored.out and "uniform random walk" not in stored.out
     doc = leaderboard.build(ResultsStore(res).values(), {"date": "x"})
     halting = doc["tracks"]["halting"]["s1"]
     assert [r["entry"] for r in halting] == ["random-walk", LONG]  # LONG is capped: it never halted

@@ -265,7 +265,7 @@ def leaderboard_cmd(
     meta = json.loads(mp.read_text()) if mp.exists() else lb.environment()
     descriptions = meta.pop("descriptions", None)
     if descriptions is None:
-        descriptions = {e.name: e.description for e in _registry().all() if e.kind != "suite"}
+        descriptions = _registry().descriptions()
     doc = lb.build(store.values(), meta, descriptions)
     if out_dir is not None:
         lb.write(doc, out_dir)

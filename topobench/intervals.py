@@ -17,9 +17,9 @@ counting them as independent makes an interval too narrow.  Hence:
   estimate under a bootstrap that resamples whole worlds (within each suite, for
   a standing: a stratified bootstrap).  Correlated trials within a world raise
   ``v`` and so shrink the effective size and widen the interval; the effective
-  size is capped at the number of trials.  When the estimate is 0 or 1 the data
-  cannot show how alike a world's trials are, and the effective size is the
-  number of worlds (each world one observation).
+  size is capped at the number of trials.  When the estimate is 0 or 1, or
+  there is one world, the data cannot show how alike a world's trials are, and
+  the effective size is the number of worlds (each world one observation).
 * **a median or a mean of numbers** — a 95% percentile bootstrap
   (``scipy.stats.bootstrap``, 2000 resamples, seeded, so a board renders the
   same every time), resampling worlds rather than trials when several trials
@@ -90,7 +90,8 @@ def _clusters(values: Sequence[float], worlds: Sequence[Hashable] | None) -> lis
 
 def _ratio_bootstrap(strata: Sequence[list[np.ndarray]]) -> np.ndarray:
     """Bootstrap distribution of the mean over strata of each stratum's pooled mean,
-    resampling whole worlds within each stratum (scipy.stats.bootstrap, vectorised)."""
+    resampling whole worlds within each stratum (scipy.stats.bootstrap, vectorised).
+    A stratum of one world has nothing to resample and adds no variance."""
     from scipy.stats import bootstrap
 
     sums = [np.array([g.sum() for g in s]) for s in strata]
@@ -115,10 +116,10 @@ def _effective_cp(p: float, strata: Sequence[list[np.ndarray]]) -> tuple[float, 
     """Korn-Graubard: Clopper-Pearson at the effective size p(1-p)/v (v from the world bootstrap)."""
     n = sum(len(g) for s in strata for g in s)
     n_worlds = sum(len(s) for s in strata)
-    if p <= 0 or p >= 1:
+    if p <= 0 or p >= 1 or n_worlds < 2:  # nothing shows how alike a world's trials are: count worlds
         n_eff = float(n_worlds)
-    else:
-        v = float(np.var(_ratio_bootstrap(strata), ddof=1)) if n_worlds > 1 else 0.0
+    else:  # v = 0: every world has the same fraction, so its trials count in full
+        v = float(np.var(_ratio_bootstrap(strata), ddof=1))
         n_eff = min(float(n), p * (1 - p) / v) if v > 0 else float(n)
     n_eff = max(n_eff, 1.0)
     return clopper_pearson(p * n_eff, n_eff)

@@ -83,6 +83,10 @@ class Registry:
             for name in sorted(self.entries[kind]):
                 yield self.entries[kind][name]
 
+    def descriptions(self) -> dict[str, str]:
+        """Every strategy's and manager's one-line description, by name: the board's data."""
+        return {e.name: e.description for e in self.all() if e.kind != "suite"}
+
     def _add(self, kind: str, plugin: str, version: str, name: str, factory: Callable[..., Any],
              options: type[BaseModel] | None = None, description: str = "") -> None:
         if not isinstance(name, str) or not name:

@@ -115,11 +115,12 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
             for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}):
                 pass
     env = leaderboard.environment()
+    descriptions = reg.descriptions()
     mp = meta_path(results)
     mp.parent.mkdir(parents=True, exist_ok=True)
-    mp.write_text(json.dumps(env, indent=1) + "\n")
+    # the descriptions go with the results so `topobench leaderboard` re-renders the same board
+    mp.write_text(json.dumps({**env, "descriptions": descriptions}, indent=1) + "\n")
     records = [store.get(t.key) for t in tasks]
-    descriptions = {e.name: e.description for e in reg.all() if e.kind != "suite"}
     board = leaderboard.build([r for r in records if r is not None], env, descriptions, comp.rank_by)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None
     return CompeteOutcome(board, len(todo), skipped, failed, files)
