@@ -193,7 +193,8 @@ def test_unidentifiable_worlds_are_counted_per_table():
     assert doc["tracks"]["strategies"]["s1"][0]["unidentifiable"] == 2
     assert doc["tracks"]["halting"]["s1"][0]["unidentifiable"] == 0  # its 3 worlds are identifiable
     md = leaderboard.markdown(doc)
-    assert "*6 worlds, 2 unidentifiable; manager hma n=100, stop cover:20000*" in md and "Unidentifiable worlds (s1: 2 of 6)" in md
+    assert "*6 worlds, 2 unidentifiable; manager hma n=100, stop cover:20000*" in md
+    assert "Unidentifiable worlds (s1: 2 of 6)" in md
     assert "*3 worlds; manager hma n=100, stop halt:3000*" in md
     assert md.count("Unidentifiable worlds") == 1
     # without the field (older results) nothing is claimed

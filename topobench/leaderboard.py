@@ -333,8 +333,9 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
         cols.append(Column("trials", "worlds x seeds per world", lambda i, r: str(r["trials"]), wide=True))
         cost = rule["cost"]
         spent = "steps until the stop" if halting else "steps to edge coverage (trials that reached it)"
-        cols.append(Column(cost.replace("_", " "), f"median {spent}", lambda i, r: _with_ci(r[cost], r["cost_ci"], ".0f"),
-                           right=False, note="[95% interval]", drop=1))
+        cols.append(Column(cost.replace("_", " "), f"median {spent}",
+                           lambda i, r: _with_ci(r[cost], r["cost_ci"], ".0f"), right=False, note="[95% interval]",
+                           drop=1))
         if halting:
             cols.append(Column("median cover", "median steps to edge coverage (trials that reached it)",
                                lambda i, r: _fmt(r["median_cover"], ".0f"), wide=True))
