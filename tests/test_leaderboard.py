@@ -8,6 +8,7 @@ board under a pseudo-terminal at 100 and 120 columns.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import pty
 import re
@@ -192,7 +193,8 @@ def test_unidentifiable_worlds_are_counted_per_table():
     assert doc["tracks"]["strategies"]["s1"][0]["unidentifiable"] == 2
     assert doc["tracks"]["halting"]["s1"][0]["unidentifiable"] == 0  # its 3 worlds are identifiable
     md = leaderboard.markdown(doc)
-    assert "*6 worlds, 2 unidentifiable; manager hma n=100, stop cover:20000*" in md and "Unidentifiable worlds (s1: 2 of 6)" in md
+    assert "*6 worlds, 2 unidentifiable; manager hma n=100, stop cover:20000*" in md
+    assert "Unidentifiable worlds (s1: 2 of 6)" in md
     assert "*3 worlds; manager hma n=100, stop halt:3000*" in md
     assert md.count("Unidentifiable worlds") == 1
     # without the field (older results) nothing is claimed
@@ -290,6 +292,10 @@ def test_wide_board_and_descriptions_from_the_plugins(tmp_path):
     # random-walk is an installed plugin: its registry description is shown; the hand-made entry has none
     assert "uniform random walk over the non-reference edges (baseline)" in narrow.out
     assert LONG in narrow.out
+    # descriptions stored beside the results (as compete writes them) win over the installed plugins
+    (tmp_path / "r.jsonl.meta.json").write_text(json.dumps({"date": "then", "descriptions": {LONG: "told by meta"}}))
+    stored = run_cli("leaderboard", str(res), env=ENV)
+    assert "told by meta" in stored.out and "uniform random walk" not in stored.out
     doc = leaderboard.build(ResultsStore(res).values(), {"date": "x"})
     halting = doc["tracks"]["halting"]["s1"]
     assert [r["entry"] for r in halting] == ["random-walk", LONG]  # LONG is capped: it never halted

@@ -335,7 +335,7 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
     _check_board_out(out_dir, names[0], [results, mp])
     descriptions = meta.pop("descriptions", None)
     if descriptions is None:
-        descriptions = {e.name: e.description for e in _registry().all() if e.kind != "suite"}
+        descriptions = _registry().descriptions()
     return lb.build(store.values(), meta, descriptions)
 
 
