@@ -118,8 +118,9 @@ def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str
     running = {n for t in chosen for n in by_track[t.name]}
     for name in entries or []:
         if name not in running:
-            raise OptionError(f"--entry {clip(name)} is not an entry of the tracks run ({', '.join(t.name for t in chosen)});"
-                              f" their entries: {', '.join(sorted(running)) or '(none)'}")
+            run = ", ".join(t.name for t in chosen)
+            raise OptionError(f"--entry {clip(name)} is not an entry of the tracks run ({run}); "
+                              f"their entries: {', '.join(sorted(running)) or '(none)'}")
     total = 0
     for track in chosen:
         runs = _check_track(comp, track, catalog)

@@ -1,8 +1,8 @@
 """The results store: one JSON line per finished trial, appended atomically.
 
 Each line is written with a single ``write`` on an ``O_APPEND`` descriptor and
-fsynced, so a SIGKILL at any moment leaves at most one *torn* last line: bytes
-after the last newline that do not parse as a record.  When a key appears
+fsynced, so a SIGKILL at any moment leaves at most one *torn* last line: the
+start of a record after the last newline.  When a key appears
 twice (``--force``) the later record wins.
 
 Reading never changes the file.  Every line is read with the bounded JSON
@@ -14,9 +14,10 @@ the newline is written before the next record), and *torn* when it is the
 start of a record cut short — it begins with ``{`` and is not complete JSON.
 (Anything else there, e.g. a whole JSON document that is not a record, is a
 corrupt line like any other: a file that is not a results file is never
-"repaired" away.)  A reader ignores a torn line (:attr:`ResultsStore.torn_line` says where); a writer
-(``compete``, ``reproduce``) calls :meth:`ResultsStore.drop_torn_line`, which
-cuts exactly those bytes before the first append, and says so.
+"repaired" away.)  A reader ignores a torn line (:attr:`ResultsStore.torn_line`
+says where); a writer (``compete``, ``reproduce``) calls
+:meth:`ResultsStore.drop_torn_line`, which cuts exactly those bytes before the
+first append, and says so.
 :func:`repair` is the explicit, stand-alone version (``topobench results repair``).
 """
 
