@@ -13,6 +13,7 @@ caller's type that names the bound:
   what parses is then walked iteratively, in linear time);
 * a number literal longer than :data:`MAX_NUMBER_CHARS` characters;
 * ``NaN`` / ``Infinity`` / ``-Infinity``, and floats that overflow to ``inf``;
+* a key twice in one object (``{"solved": true, "solved": false}``);
 * files larger than :data:`MAX_FILE_BYTES`, and bytes that are not UTF-8.
 
 Strict *types* (``"false"`` is not a boolean) are the pydantic models' job;
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-import re
+from collections import Counter
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -78,6 +79,14 @@ def _parse_float(s: str) -> float:
     return x
 
 
+def _object(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    obj = dict(pairs)
+    if len(obj) != len(pairs):
+        dup = next(k for k, n in Counter(k for k, _ in pairs).items() if n > 1)
+        raise _Refused(f"the key {dup!r} appears twice in one object (which one counts is ambiguous)")
+    return obj
+
+
 def _parse_constant(s: str) -> float:
     raise _Refused(f"{s} is not a number JSON allows (NaN and infinities are refused)")
 
@@ -86,7 +95,8 @@ def parse_json(text: str, source: str, error: type[TopobenchError] = TopobenchEr
     """``json.loads(text)`` within the module's bounds; faults raise ``error("<source>: ...")``."""
     too_deep = f"{source}: JSON nested more than {MAX_DEPTH} levels deep (MAX_DEPTH)"
     try:
-        value = json.loads(text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant)
+        value = json.loads(text, parse_int=_parse_int, parse_float=_parse_float, parse_constant=_parse_constant,
+                           object_pairs_hook=_object)
     except json.JSONDecodeError as exc:
         raise error(f"{source}: {NOT_JSON}: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except _Refused as exc:
