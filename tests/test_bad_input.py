@@ -464,3 +464,25 @@ def test_a_result_the_reader_would_refuse_is_never_written(tmp_path):
     with pytest.raises(ValueError):
         store.append({**_record(), "key": "a" * 64, "result": {"status": "ok", "wall_s": float("nan")}})
     assert not (tmp_path / "r.jsonl").exists()
+
+
+def test_compete_keeps_every_record_and_drops_only_a_torn_line(tmp_path):
+    """The real compete: a last record without its newline is kept (0.2.0 deleted
+    it); a torn tail is dropped, with a note, and nothing else changes."""
+    comp = tmp_path / "c.json"
+    comp.write_text(_comp(exclude=["bfet"]))
+    res = tmp_path / "r.jsonl"
+    args = ("compete", str(comp), "--results", str(res), "--out", str(tmp_path / "lb"))
+    env = {"TOPOBENCH_PLUGINS": ""}  # the built-in strategies only: lbe and bft
+    first = run_cli(*args, env=env)
+    assert first.code == 0, first.err
+    records = res.read_bytes()
+    assert records.count(b"\n") == 2
+    res.write_bytes(records.rstrip(b"\n"))
+    again = run_cli(*args, env=env)
+    assert again.code == 0 and "2 already in" in again.out and "running 0" in again.out
+    assert res.read_bytes() == records.rstrip(b"\n")
+    res.write_bytes(records + records[:30])
+    again = run_cli(*args, env=env)
+    assert again.code == 0 and "dropped the torn last line 3" in again.out and "2 already in" in again.out
+    assert res.read_bytes() == records
