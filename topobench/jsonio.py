@@ -1,11 +1,11 @@
 """The one bounded JSON reader every loader uses (worlds, logs, competitions, results).
 
-``json.loads`` on untrusted text has three failure modes that are not a clean
-"bad file" error: deep nesting recurses until ``RecursionError``; a
+``json.loads`` on untrusted text fails in ways that are not a clean "bad file"
+error: deep nesting recurses until ``RecursionError``; a
 5 000-digit integer hits CPython's int-conversion limit (``ValueError``) or,
 below it, makes arithmetic slow; ``NaN``, ``Infinity`` and ``1e999`` parse
 to non-finite floats that later divide by zero.  :func:`parse_json` refuses
-all three before any loader sees the value, each with a one-line error of the
+these before any loader sees the value, each with a one-line error of the
 caller's type that names the bound:
 
 * nesting deeper than :data:`MAX_DEPTH` (the C decoder guards its own
