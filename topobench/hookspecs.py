@@ -34,7 +34,7 @@ def register_strategies(register: Any) -> None:
     ``act(observation, belief) -> int | HALT`` (:class:`topobench.protocols.Strategy`);
     ``options`` is a pydantic model with ``extra="forbid"`` whose fields are the
     strategy's ``--strategy-option`` keys (omit it for a strategy without
-    options).
+    options).  docs/strategies.md is the full contract.
     """
 
 
@@ -47,7 +47,7 @@ def register_managers(register: Any) -> None:
     Call ``register(name, factory, options=OptionsModel, description="...")``:
     ``factory(options)`` returns a fresh
     :class:`topobench.protocols.HypothesisManager` (``start``, ``update``,
-    ``ranked``, ``held`` and the reporting attributes).
+    ``ranked``, ``held`` and the reporting attributes; docs/managers.md).
     """
 
 

@@ -53,7 +53,8 @@ class Strategy(Protocol):
     seed.  ``act`` receives the latest observation and a read-only, lazily built
     view of the manager's ranked hypotheses (``belief``; may be ``None`` when no
     manager runs) and returns a port offset ``r`` in ``0..degree-1`` relative to
-    the arrival port, or :data:`HALT`.
+    the arrival port, or :data:`HALT`.  docs/strategies.md is the full
+    contract (what the belief holds, what a strategy may keep between steps).
     """
 
     def reset(self, seed: int) -> None: ...
