@@ -126,6 +126,17 @@ def test_uniqueness():
     assert any(nx.is_isomorphic(h, bowtie) for h in graphs) and any(nx.is_isomorphic(h, grid.to_networkx()) for h in graphs)
 
 
+def test_uniqueness_past_the_search_budget_is_undecided(monkeypatch):
+    import topobench.identify as identify
+
+    grid = generate("grid", 0, rows=2, cols=7)   # identifiable, not rigid, not unique
+    with pytest.raises(identify.SearchTooLarge):
+        realisations(PortGraph.of_world(grid), grid.n, simple=True, max_nodes=3)
+    monkeypatch.setattr(identify, "UNIQUE_SEARCH_NODES", 3)
+    f = world_facts(grid)["simple"]
+    assert f["identifiable"] is True and f["unique"] is None
+
+
 def test_the_found_maps_are_the_expected_graphs():
     def graph(m: PortGraph) -> nx.MultiGraph:
         out = nx.MultiGraph()

@@ -21,8 +21,10 @@ classes with the induced ``N``, ``X`` and degree form the minimal automaton
 observationally equivalent to the world from the anchored start (and then
 from every pair of states the same walk leads to) exactly when its states map
 onto ``M`` by a map ``phi`` that preserves degree and commutes with ``N`` and
-``X`` (``G``'s minimal automaton is ``M``; its anchor can be any state whose
-class is the world anchor's, after relabelling that vertex's ports).  Read
+``X``: such a map relates every state to an equivalent one (a bisimulation),
+and conversely ``G``'s own minimisation is then ``M`` and its quotient map is
+``phi`` (its anchor can be any state whose class is the world anchor's, after
+relabelling that vertex's ports).  Read
 ``M`` as a map: its ``N``-orbits play vertices.  An orbit ``O`` of ``k``
 classes whose degree is ``d`` has ``k | d``; a vertex of ``G`` over ``O`` has
 its ``d`` ports labelled ``N^i c`` (``i = 0..d-1``), so every class of ``O``
@@ -55,7 +57,8 @@ feasible ``T`` every solution is connected.
   simple world is itself a solution (at its own ``T``), so for simple worlds
   the search stops below the world's size.  For a world that is not simple
   the search is bounded by a cyclic-shift lift of the multigraph model
-  (``2 * max degree + 1`` copies always make it simple).
+  (``2 * max degree + 1`` copies always make it simple).  The tests check
+  every answer against a brute-force enumeration (:func:`realisations`).
 
 A world is **identifiable** in a hypothesis class when it belongs to the class
 and no smaller map of the class is equivalent to it: otherwise the truth can
@@ -81,7 +84,17 @@ decided by walking the product of the two automata from that pair of states
 (every reachable pair must show equal degrees).  Since actions are
 invertible, this is the same as equivalence from the anchored start.  It
 judges any closed map, loops and parallel edges included: a map that predicts
-everything is correct whatever class it came from.
+everything is correct whatever class it came from.  The hypothesis class
+matters only for ``identifiable``, which a trial reports for the class its
+manager searched (``multigraph=true``: multigraph hypotheses).
+
+How it relates to the truth ranked first: the truth is always equivalent, so
+rank 1 implies ``top_equivalent``.  On a unique world the converse holds too,
+except when the truth has been dropped and a larger equivalent map (a
+covering of the world) is on top, or feature weights put one above it — both
+maps that predict every observation.  On an identifiable world that is not
+unique the top map may be a same-size look-alike ranked above the truth by
+tie order.
 """
 
 from __future__ import annotations
@@ -360,29 +373,56 @@ def minimal_model(g: PortGraph, simple: bool) -> PortGraph:
 CLASSES = ("simple", "multigraph")
 
 
+#: the most partial maps :func:`world_facts` explores to decide ``unique`` (past it: None)
+UNIQUE_SEARCH_NODES = 200_000
+
+
 def world_facts(world: World) -> dict[str, Any]:
     """``identifiable``, ``minimal_vertices`` and ``unique`` per hypothesis class, plus the
     sizes of the world's automaton (``states``) and of its minimal one
     (``classes``); ``rigid`` when they are equal, and then the world is the only
-    map of its size that predicts its observations (see the module docstring)."""
-    return dict(_facts(world.rotation, world.multigraph))
+    map of its size that predicts its observations (see the module docstring).
+    ``unique`` is None when the enumeration that decides it would explore more
+    than :data:`UNIQUE_SEARCH_NODES` partial maps."""
+    n, states, classes, simple_graph, sizes = _sizes(world.rotation, world.multigraph)
+    out: dict[str, Any] = {"vertices": n, "states": states, "classes": classes, "rigid": classes == states,
+                           "simple_graph": simple_graph}
+    for name, size in zip(CLASSES, sizes, strict=True):
+        ident = identifiable(world, multigraph=name == "multigraph")
+        unique = ident and (classes == states or _unique(world.rotation, world.multigraph, name == "simple",
+                                                         UNIQUE_SEARCH_NODES))
+        out[name] = {"identifiable": ident, "minimal_vertices": size, "unique": unique}
+    return out
+
+
+def identifiable(world: World, multigraph: bool) -> bool:
+    """Whether ``world`` is in the hypothesis class and no smaller map of it looks the same."""
+    n, _, _, simple_graph, (simple_size, multigraph_size) = _sizes(world.rotation, world.multigraph)
+    return multigraph_size == n if multigraph else simple_graph and simple_size == n
+
+
+def _port_graph(rotation: tuple[tuple[int, ...], ...], multigraph: bool) -> PortGraph:
+    from .worlds.world import build_world
+
+    return PortGraph.of_world(build_world("world", rotation, multigraph=multigraph))
 
 
 @lru_cache(maxsize=4096)
-def _facts(rotation: tuple[tuple[int, ...], ...], multigraph: bool) -> tuple[tuple[str, Any], ...]:
-    from .worlds.world import build_world
+def _sizes(rotation: tuple[tuple[int, ...], ...], multigraph: bool
+           ) -> tuple[int, int, int, bool, tuple[int, int]]:
+    """(vertices, states, classes, simple graph?, (simple, multigraph) minimal sizes), cached per world."""
+    g = _port_graph(rotation, multigraph)
+    sizes = tuple(minimal_model(g, simple=name == "simple").n for name in CLASSES)
+    return g.n, sum(g.degrees), minimise(g).size, g.simple, sizes  # type: ignore[return-value]
 
-    g = PortGraph.of_world(build_world("w", rotation, multigraph=multigraph))
-    q = minimise(g)
-    out: dict[str, Any] = {"vertices": g.n, "states": sum(g.degrees), "classes": q.size,
-                           "rigid": q.size == sum(g.degrees), "simple_graph": g.simple}
-    in_class = {"simple": g.simple, "multigraph": True}
-    for name in CLASSES:
-        m = minimal_model(g, simple=name == "simple")
-        ident = in_class[name] and m.n == g.n
-        unique = ident and (out["rigid"] or len(realisations(g, g.n, name == "simple", stop_after=2)) == 1)
-        out[name] = {"identifiable": ident, "minimal_vertices": m.n, "unique": unique}
-    return tuple(out.items())
+
+@lru_cache(maxsize=4096)
+def _unique(rotation: tuple[tuple[int, ...], ...], multigraph: bool, simple: bool, max_nodes: int) -> bool | None:
+    g = _port_graph(rotation, multigraph)
+    try:
+        return len(realisations(g, g.n, simple, stop_after=2, max_nodes=max_nodes)) == 1
+    except SearchTooLarge:
+        return None
 
 
 def source_identifiability(source: Any) -> list[dict[str, Any]]:
@@ -438,13 +478,17 @@ def predictive_scores(world: World, ranked: Sequence[dict[str, Any]] | None, tru
     manager's final ranking (None when the trial failed, and then
     ``top_equivalent`` is None); ``identifiable`` is for the hypothesis class the
     manager searched."""
-    facts = world_facts(world)["multigraph" if multigraph else "simple"]
-    return (None if ranked is None else top_equivalent(world, ranked, true_pos)), facts["identifiable"]
+    return (None if ranked is None else top_equivalent(world, ranked, true_pos)), identifiable(world, multigraph)
 
 
 # -- every equivalent map up to a size (exact enumeration) -----------------------------------
 
-def realisations(g: PortGraph, bound: int, simple: bool, stop_after: int | None = None) -> list[PortGraph]:
+class SearchTooLarge(Exception):
+    """:func:`realisations` went past its ``max_nodes``."""
+
+
+def realisations(g: PortGraph, bound: int, simple: bool, stop_after: int | None = None,
+                 max_nodes: int | None = None) -> list[PortGraph]:
     """Every anchored map of the class with at most ``bound`` vertices that is
     equivalent to ``g`` from its anchor, each exactly once (up to ``stop_after``).
 
@@ -455,7 +499,8 @@ def realisations(g: PortGraph, bound: int, simple: bool, stop_after: int | None 
     vertices in creation order makes the branch of an anchored map unique, and
     every closed leaf maps onto ``M``.  A branch dies as soon as its vertex
     counts force a ``T`` whose size exceeds ``bound``.  Exponential in the
-    worst case; used to decide uniqueness and to cross-check
+    worst case (``max_nodes`` bounds the partial maps explored; past it
+    :class:`SearchTooLarge`); used to decide uniqueness and to cross-check
     :func:`minimal_model` by brute force."""
     q = minimise(g)
     orbits = q.orbits()
@@ -481,8 +526,12 @@ def realisations(g: PortGraph, bound: int, simple: bool, stop_after: int | None 
     counts0 = [0] * len(orbits)
     counts0[orbit_of[a0]] = 1
     stack = [([a0], [[None] * q.degree[a0]], counts0)]
+    nodes = 0
     while stack and (stop_after is None or len(found) < stop_after):
         entry, target, counts = stack.pop()
+        nodes += 1
+        if max_nodes is not None and nodes > max_nodes:
+            raise SearchTooLarge(f"more than {max_nodes} partial maps")
         pend = next(((v, p) for v, ports in enumerate(target) for p, x in enumerate(ports) if x is None), None)
         if pend is None:
             found.append(PortGraph(tuple(len(t) for t in target), tuple(tuple(t) for t in target), (0, 0)))

@@ -187,6 +187,9 @@ def identifiability_entries(worlds: list[World]) -> dict[str, Any]:
     from ..identify import CLASSES, world_facts
 
     facts = [world_facts(w) for w in worlds]
+    undecided = [w.name for w, f in zip(worlds, facts, strict=True) if any(f[c]["unique"] is None for c in CLASSES)]
+    if undecided:
+        raise WorldError(f"uniqueness undecided within the search budget for {', '.join(undecided)}")
     return {
         "minimal_vertices": {c: {str(i): f[c]["minimal_vertices"] for i, (w, f) in enumerate(zip(worlds, facts,
                                  strict=True)) if f[c]["minimal_vertices"] != w.n} for c in CLASSES},
