@@ -13,7 +13,8 @@ from helpers import cycle_world
 from topobench.harness.lineage import TrueLineage
 from topobench.harness.trial import run_trial
 from topobench.identify import (
-    PortGraph, equivalent, minimal_model, minimise, realisations, top_equivalent, world_facts,
+    PortGraph, equivalent, minimal_model, minimise, realisations, source_identifiability, top_equivalent,
+    world_facts,
 )
 from topobench.mapping.policy import KEEP_ALL, Policy
 from topobench.mapping.reference import ReferenceEngine
@@ -226,6 +227,24 @@ def test_stored_identifiability_equals_a_fresh_computation_and_the_measured_numb
                 assert rows[i][c]["unique"] == (rows[i][c]["identifiable"] and i not in suite.not_unique[c])
     # every hard-ladder world looks exactly like another map of its size as a simple graph
     assert load_builtin_suite("hard-ladder").not_unique["simple"] == list(range(10))
+
+
+def test_a_suite_without_stored_facts_gets_them_computed():
+    class Source:  # a plugin's WorldSource: no manifest behind it
+        name, version, sha256 = "mine", "1", "0" * 64
+        worlds = (cycle_world(5), path_world(4))
+
+        def __len__(self):
+            return len(self.worlds)
+
+        def __getitem__(self, i):
+            return self.worlds[i]
+
+    rows = source_identifiability(Source())
+    assert rows[0]["simple"] == {"identifiable": False, "minimal_vertices": 3, "unique": False}
+    assert rows[1]["multigraph"] == {"identifiable": True, "minimal_vertices": 4, "unique": True}
+    assert source_identifiability(load_builtin_suite("hard-grid")) == [
+        {c: world_facts(w)[c] for c in ("simple", "multigraph")} for w in load_builtin_suite("hard-grid").worlds]
 
 
 @pytest.mark.parametrize("ref,simple,multi", [
