@@ -336,6 +336,8 @@ def test_top_equivalent_for_the_truth_a_k4_model_of_a_prism_and_not_a_mispredict
     open_map = {**truth, "closed": False, "pending": 1}
     assert not top_equivalent(world, [open_map], pos) and not top_equivalent(world, [], pos)
     assert not top_equivalent(world, [{**truth, "position": [pos[0], 99]}], pos)  # malformed
+    v, p, w, s = truth["edges"][0]
+    assert not top_equivalent(world, [{**truth, "edges": [[v - len(deg), p, w, s]] + truth["edges"][1:]}], pos)
 
 
 def test_a_trial_reports_top_equivalent_and_identifiable():

@@ -443,12 +443,17 @@ def hypothesis_ports(hyp: dict[str, Any]) -> PortGraph | None:
             return None
         degrees = tuple(int(d) for d in hyp["degrees"])
         target: list[list[Port | None]] = [[None] * d for d in degrees]
+
+        def port(v: int, p: int) -> bool:
+            return 0 <= v < len(degrees) and 0 <= p < degrees[v]
+
         for v, p, w, s in hyp["edges"]:
-            if target[v][p] is not None or target[w][s] is not None or (v, p) == (w, s):
+            if not (port(v, p) and port(w, s)) or target[v][p] is not None or target[w][s] is not None \
+                    or (v, p) == (w, s):
                 return None
             target[v][p], target[w][s] = (w, s), (v, p)
         pv, pr = hyp["position"]
-        if any(x is None for t in target for x in t) or not 0 <= pr < degrees[pv]:
+        if any(x is None for t in target for x in t) or not port(pv, pr):
             return None
         return PortGraph(degrees, tuple(tuple(t) for t in target), (int(pv), int(pr)))  # type: ignore[arg-type]
     except (KeyError, IndexError, TypeError, ValueError):
