@@ -13,7 +13,8 @@ from helpers import cycle_world
 from topobench.harness.lineage import TrueLineage
 from topobench.harness.trial import run_trial
 from topobench.identify import (
-    PortGraph, equivalent, minimal_model, minimise, realisations, top_equivalent, world_facts,
+    PortGraph, equivalent, minimal_model, minimise, realisations, source_identifiability, top_equivalent,
+    world_facts,
 )
 from topobench.mapping.policy import KEEP_ALL, Policy
 from topobench.mapping.reference import ReferenceEngine
@@ -126,6 +127,17 @@ def test_uniqueness():
     assert any(nx.is_isomorphic(h, bowtie) for h in graphs) and any(nx.is_isomorphic(h, grid.to_networkx()) for h in graphs)
 
 
+def test_uniqueness_past_the_search_budget_is_undecided(monkeypatch):
+    import topobench.identify as identify
+
+    grid = generate("grid", 0, rows=2, cols=7)   # identifiable, not rigid, not unique
+    with pytest.raises(identify.SearchTooLarge):
+        realisations(PortGraph.of_world(grid), grid.n, simple=True, max_nodes=3)
+    monkeypatch.setattr(identify, "UNIQUE_SEARCH_NODES", 3)
+    f = world_facts(grid)["simple"]
+    assert f["identifiable"] is True and f["unique"] is None
+
+
 def test_the_found_maps_are_the_expected_graphs():
     def graph(m: PortGraph) -> nx.MultiGraph:
         out = nx.MultiGraph()
@@ -217,6 +229,24 @@ def test_stored_identifiability_equals_a_fresh_computation_and_the_measured_numb
     assert load_builtin_suite("hard-ladder").not_unique["simple"] == list(range(10))
 
 
+def test_a_suite_without_stored_facts_gets_them_computed():
+    class Source:  # a plugin's WorldSource: no manifest behind it
+        name, version, sha256 = "mine", "1", "0" * 64
+        worlds = (cycle_world(5), path_world(4))
+
+        def __len__(self):
+            return len(self.worlds)
+
+        def __getitem__(self, i):
+            return self.worlds[i]
+
+    rows = source_identifiability(Source())
+    assert rows[0]["simple"] == {"identifiable": False, "minimal_vertices": 3, "unique": False}
+    assert rows[1]["multigraph"] == {"identifiable": True, "minimal_vertices": 4, "unique": True}
+    assert source_identifiability(load_builtin_suite("hard-grid")) == [
+        {c: world_facts(w)[c] for c in ("simple", "multigraph")} for w in load_builtin_suite("hard-grid").worlds]
+
+
 @pytest.mark.parametrize("ref,simple,multi", [
     ("hard-cycle:4", 3, 1), ("hard-prism:2", 4, 2), ("hard-regular:9", 4, 2), ("hard-grid:7", 12, 4),
     ("ci-tiny:1", 3, 1), ("ci-tiny:2", 4, 2), ("hard-ladder:3", 12, 6), ("paper-10-1.6:49", 10, 5),
@@ -306,6 +336,8 @@ def test_top_equivalent_for_the_truth_a_k4_model_of_a_prism_and_not_a_mispredict
     open_map = {**truth, "closed": False, "pending": 1}
     assert not top_equivalent(world, [open_map], pos) and not top_equivalent(world, [], pos)
     assert not top_equivalent(world, [{**truth, "position": [pos[0], 99]}], pos)  # malformed
+    v, p, w, s = truth["edges"][0]
+    assert not top_equivalent(world, [{**truth, "edges": [[v - len(deg), p, w, s]] + truth["edges"][1:]}], pos)
 
 
 def test_a_trial_reports_top_equivalent_and_identifiable():
