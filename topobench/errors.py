@@ -56,3 +56,13 @@ class InfrastructureError(TopobenchError):
 
 #: the failure classes an :class:`InfrastructureError` may carry
 INFRASTRUCTURE_KINDS = ("preload", "sandbox", "worker-lost", "plugin-mismatch", "scheduler-lost", "disk-full")
+
+
+class TrialFault(TopobenchError):
+    """A contestant's fault seen by the referee (a plugin's exception reported
+    over the wire, a timeout, a malformed reply, a dead contestant): the
+    trial's result gets ``status`` and this message as its reason."""
+
+    def __init__(self, status: str, message: str) -> None:
+        super().__init__(message)
+        self.status = status

@@ -162,3 +162,67 @@ def registry() -> Registry:
     if _REGISTRY is None:
         _REGISTRY = load_registry()
     return _REGISTRY
+
+
+_BUILTINS: Registry | None = None
+
+
+def builtin_registry() -> Registry:
+    """A registry of the built-in entries only: no entry point is loaded, so no
+    plugin code runs.  The trusted processes (the referee, the compete process,
+    the forkserver of trusted trial kinds) use nothing else."""
+    global _BUILTINS
+    if _BUILTINS is None:
+        _BUILTINS = load_registry(entry_points=())
+    return _BUILTINS
+
+
+def restrict_to_builtins() -> None:
+    """Make :func:`registry` return :func:`builtin_registry` in this process, so no
+    code path of a trusted process can import a plugin by accident."""
+    global _REGISTRY
+    _REGISTRY = builtin_registry()
+
+
+def _top_level_names(dist: metadata.Distribution, modules: Iterable[str]) -> list[str]:
+    names = {m.split(".")[0] for m in modules}
+    text = dist.read_text("top_level.txt")
+    if text:
+        names |= {line.strip() for line in text.splitlines() if line.strip()}
+    return sorted(names)
+
+
+def content_hash(dist: metadata.Distribution, modules: Iterable[str] = ()) -> str:
+    """sha256 over the files of a distribution's import packages (relative path and
+    bytes of each, sorted; ``__pycache__`` left out), read from disk without
+    importing anything.
+
+    The packages are the distribution's ``top_level.txt`` names plus the modules
+    its entry points name (``modules``).  Hashing the packages' folders rather
+    than only the ``RECORD`` list covers editable installs, whose RECORD names a
+    path hook and not the code; paths are relative to each package's parent, so
+    one release hashes the same on every machine.
+    """
+    import hashlib
+    from importlib.util import find_spec
+    from pathlib import Path
+
+    files: dict[str, Path] = {}
+    for top in _top_level_names(dist, modules):
+        try:
+            spec = find_spec(top)
+        except (ImportError, ValueError):
+            spec = None
+        if spec is None:
+            continue
+        if spec.submodule_search_locations:
+            for folder in map(Path, spec.submodule_search_locations):
+                for f in folder.rglob("*"):
+                    if f.is_file() and "__pycache__" not in f.parts:
+                        files[f"{top}/{f.relative_to(folder).as_posix()}"] = f
+        elif spec.origin and Path(spec.origin).is_file():
+            files[Path(spec.origin).name] = Path(spec.origin)
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        h.update(rel.encode() + b"\0" + hashlib.sha256(files[rel].read_bytes()).digest())
+    return h.hexdigest()

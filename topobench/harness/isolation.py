@@ -45,6 +45,8 @@ _CTX: Any = None
 class Limits:
     time_limit_s: float = 120.0
     memory_mb: int = 2048
+    step_limit_s: float | None = None  #: per step (referee); None: the trial's limit
+    sandbox: str = "auto"  #: how contestants are confined (:mod:`.sandbox`)
 
 
 def _context() -> Any:

@@ -24,12 +24,13 @@ from __future__ import annotations
 import time
 import traceback
 from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
 
 from ..belief import EMPTY_BELIEF, Belief
-from ..errors import InvalidActionError, TopobenchError, one_line
+from ..errors import InvalidActionError, TopobenchError, TrialFault, one_line
 from ..plugins import Registry, registry
 from ..protocols import HALT, Observation, ObservationLog, TrialResult, TrialSpec
 from ..robot import Robot, check_action
@@ -63,6 +64,8 @@ def _fail(exc: BaseException, who: str) -> tuple[str, str, str]:
     tb = "".join(traceback.format_exception(exc))
     if isinstance(exc, MemoryError):
         return "oom", f"{who} ran out of memory (MemoryError)", tb
+    if isinstance(exc, TrialFault):
+        return exc.status, str(exc), tb
     if isinstance(exc, TopobenchError):
         return "error", str(exc), tb
     return "error", f"{who} raised {one_line(exc)}", tb
@@ -84,12 +87,25 @@ def _stage(spec: TrialSpec, reg: Registry, world: World | None) -> tuple[World, 
     return world, Robot(world, 0, feature_rng=noise_rng), strategy_seed
 
 
-def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = None
+#: builds a trial's (strategy, manager) given its stop rule and robot: the referee's
+#: stand-ins for a contestant in another process (:mod:`.referee`)
+Agents = Callable[[StopRule, Robot], tuple[Any, Any]]
+
+
+def continues(stop: StopRule, robot: Robot) -> bool:
+    """Whether the walk goes on (before HALT, failures and exhaustion are asked)."""
+    return robot.steps < stop.limit and not (stop.kind == "cover" and robot.covered)
+
+
+def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = None, agents: Agents | None = None
             ) -> tuple[StopRule, World, Robot, int, Any, Any]:
     """Resolve and validate everything a trial needs before it starts (so bad
     names and options fail fast, as one-line errors)."""
     reg = reg or registry()
     stop = parse_stop(spec.stop)
+    if agents is not None:
+        world, robot, strategy_seed = _stage(spec, reg, world)
+        return stop, world, robot, strategy_seed, *agents(stop, robot)
     s_entry = reg.get("strategy", spec.strategy)
     m_entry = reg.get("manager", spec.manager)
     s_opts = s_entry.make_options(spec.strategy_options)
@@ -99,8 +115,8 @@ def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = 
 
 
 def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None = None,
-              observer: TrialObserver | None = None) -> TrialOutcome:
-    stop, world, robot, strategy_seed, strategy, manager = prepare(spec, reg, world)
+              observer: TrialObserver | None = None, agents: Agents | None = None) -> TrialOutcome:
+    stop, world, robot, strategy_seed, strategy, manager = prepare(spec, reg, world, agents)
     obs = robot.observe()
     observations, actions = [obs], []
     status, reason, tb, halted = "ok", None, None, False
@@ -116,9 +132,7 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
     belief = Belief(manager.ranked, lambda: manager.held)
     if observer is not None:
         observer.on_start(world, robot, manager)
-    while status == "ok" and robot.steps < stop.limit:
-        if stop.kind == "cover" and robot.covered:
-            break
+    while status == "ok" and continues(stop, robot):
         try:
             raw = strategy.act(obs, belief)
         except Exception as exc:  # noqa: BLE001

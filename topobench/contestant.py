@@ -1,0 +1,330 @@
+"""The contestant: the only process that runs plugin code.
+
+Started by the referee as a fresh interpreter, ``python -P -m
+topobench.contestant`` (``-P``: nothing is imported from the working folder),
+inside the sandbox (:mod:`topobench.harness.sandbox`); it is never forked from
+a process that holds a world, a robot or results, so nothing of the ground
+truth exists in its address space.  Two modes:
+
+``--discover PLUGIN --fd N``
+    Load the built-ins and the one plugin (entry point) ``PLUGIN``, and answer
+    one request on socket ``N`` with data only: its entries (kind, name,
+    description, options JSON schema), its load failure if any, its suites'
+    worlds (native JSON), and, for each ``(kind, name, options)`` the request
+    names, the validated options or a one-line error.  One process per plugin,
+    so one plugin's import-time code cannot touch another's metadata.
+
+``--zygote --fd N --plugins A,B``
+    Import the built-ins, warm the compiled kernels and load exactly the
+    plugins ``A,B`` (those providing one trial's strategy and manager; none for
+    the built-ins), then fork one child per trial on request.  A plugin's
+    import-time code therefore runs only in the zygote of its own entry and
+    reaches no other entry's trials.  The request carries a fresh socket (by
+    ``SCM_RIGHTS``) on which the child speaks :mod:`topobench.wire` with the
+    referee; the zygote reports the child's exit status when it ends.
+
+The child caps its address space (``RLIMIT_AS``: its size at start plus the
+trial's memory budget) so a memory hog meets ``MemoryError`` — status ``oom``;
+the sandbox's budget over all the contestant's processes is the real bound.
+Everything the child reports is a claim: the referee validates it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import numbers
+import os
+import resource
+import socket
+import sys
+import traceback
+from typing import Any
+
+from . import wire
+
+MAX_REQUEST = 64 * 2**20
+
+
+def _vm_size() -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmSize:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def _registry(plugins: list[str]) -> Any:
+    from importlib import metadata
+
+    from .hookspecs import PROJECT
+    from .plugins import load_registry
+
+    eps = [ep for ep in metadata.entry_points(group=PROJECT) if ep.name in set(plugins)]
+    return load_registry(entry_points=eps)
+
+
+def _failure(who: str, exc: BaseException) -> dict[str, Any]:
+    from .errors import OptionError, TopobenchError, one_line
+
+    traceback.print_exception(exc)
+    if isinstance(exc, MemoryError):
+        return {"who": who, "status": "oom", "reason": f"{who} ran out of memory (MemoryError)"}
+    if isinstance(exc, OptionError):
+        return {"who": who, "status": "options", "reason": str(exc)}
+    return {"who": who, "status": "error", "exc": type(exc).__name__,
+            "reason": str(exc) if isinstance(exc, TopobenchError) else f"{who} raised {one_line(exc)}"}
+
+
+# --- discovery -----------------------------------------------------------------------
+
+def discover(plugin: str, sock: socket.socket) -> None:
+    from .plugins import PluginConflictError
+
+    frame = sock.recv(wire.MAX_FRAME)
+    request = json.loads(wire.recv_blob(sock, frame, MAX_REQUEST)) if frame else {}
+    doc: dict[str, Any] = {"plugin": plugin, "entries": [], "failures": [], "validated": [], "suites": []}
+    try:
+        reg = _registry([plugin])
+    except PluginConflictError as exc:
+        doc["conflict"] = str(exc)
+        wire.send_blob(sock, doc)
+        return
+    doc["failures"] = [list(f) for f in reg.failures]
+    mine = [e for e in reg.all() if e.plugin == plugin]
+    doc["entries"] = [e.describe() for e in mine if e.kind != "suite"]
+    for kind, name, options in request.get("validate", []):
+        entry = next((e for e in mine if e.kind == kind and e.name == name), None)
+        if entry is None:
+            continue
+        try:
+            doc["validated"].append([kind, name, options, entry.make_options(options).model_dump(mode="json"), None])
+        except Exception as exc:  # noqa: BLE001 - a plugin's options model may raise anything
+            doc["validated"].append([kind, name, options, None, _failure(f"{kind} {name!r}", exc)["reason"]])
+    for e in mine:
+        if e.kind != "suite":
+            continue
+        try:
+            suite = e.create()
+            worlds = [suite[i].to_spec().model_dump(mode="json") for i in range(len(suite))]
+            doc["suites"].append({"name": e.name, "version": str(suite.version), "description": e.description,
+                                  "worlds": worlds})
+        except Exception as exc:  # noqa: BLE001
+            doc["failures"].append([plugin, f"suite {e.name!r}: {_failure('suite', exc)['reason']}"])
+    wire.send_blob(sock, doc)
+
+
+# --- the zygote and its trial children -------------------------------------------------
+
+def zygote(plugins: list[str], ctl: socket.socket) -> None:
+    from .harness import warm  # noqa: F401 - the built-in kernels, compiled or loaded once here
+
+    reg = _registry(plugins)
+    wire.send_blob(ctl, {"plugins": reg.plugins, "failures": [list(f) for f in reg.failures]})
+    while True:
+        try:
+            msg, fds, _flags, _addr = socket.recv_fds(ctl, wire.MAX_FRAME, 1)
+        except OSError:
+            return
+        if not msg:
+            return
+        if msg[:1] != b"F" or len(fds) != 1:
+            for fd in fds:
+                os.close(fd)
+            continue
+        request = json.loads(msg[1:])
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:
+            ctl.close()
+            code = 0
+            try:
+                child(socket.socket(fileno=fds[0]), request, reg)
+            except BaseException:  # noqa: BLE001 - the child reports through its socket; nothing else
+                code = 1
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code)
+        os.close(fds[0])
+        _, status = os.waitpid(pid, 0)
+        while True:  # orphans of the trial: reap them too
+            try:
+                if os.waitpid(-1, os.WNOHANG)[0] == 0:
+                    break
+            except ChildProcessError:
+                break
+        ctl.sendall(b"X" + str(os.waitstatus_to_exitcode(status)).encode())
+
+
+def _stats(manager: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {"peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+    for name, cast in (("max_held", int), ("peak_bytes", int), ("wall_s", float)):
+        try:
+            out[name] = cast(getattr(manager, name, 0))
+        except Exception:  # noqa: BLE001 - a report the referee does without
+            out[name] = 0
+    return out
+
+
+class _Session:
+    """One child: the strategy and manager of a trial, driven frame by frame."""
+
+    def __init__(self, sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
+        from .belief import Belief
+        from .protocols import HALT, Observation
+
+        self.sock, self.request, self.reg = sock, request, reg
+        self.HALT, self.Observation, self.Belief = HALT, Observation, Belief
+        self.s_entry = reg.get("strategy", request["strategy"])
+        self.m_entry = reg.get("manager", request["manager"])
+        self.s_opts = self.s_entry.make_options(request["strategy_options"])
+        self.m_opts = self.m_entry.make_options(request["manager_options"])
+        self.strategy = self.s_entry.create(self.s_opts)
+        self.new_manager()
+
+    def new_manager(self) -> None:
+        self.manager = self.m_entry.create(self.m_opts)
+        self.belief = self.Belief(self.manager.ranked, lambda: self.manager.held)
+
+    def obs(self, degree: int, features: tuple[float, ...] | None) -> Any:
+        return self.Observation.model_construct(degree=degree, features=features)
+
+    def fail(self, who: str, exc: BaseException, final: bool = True) -> None:
+        wire.send_blob(self.sock, _failure(who, exc))
+        if final:
+            self.final(False)
+
+    def final(self, with_ranked: bool) -> None:
+        doc: dict[str, Any] = {"stats": _stats(self.manager)}
+        if with_ranked:
+            try:
+                doc["ranked"] = self.manager.ranked()
+            except BaseException as exc:  # noqa: BLE001
+                doc["error"] = _failure(f"manager {self.request['manager']!r}", exc)
+        wire.send_blob(self.sock, doc)
+
+    def after(self, mode: int, obs: Any) -> None:
+        sock = self.sock
+        if mode == wire.FINISH_BARE:
+            sock.sendall(wire.DONE)
+            self.final(False)
+            return
+        if mode == wire.FINISH:
+            sock.sendall(wire.DONE)
+            self.final(True)
+            return
+        try:
+            raw = self.strategy.act(obs, self.belief)
+        except BaseException as exc:  # noqa: BLE001
+            sock.sendall(wire.FAILED)
+            self.fail(f"strategy {self.request['strategy']!r}", exc)
+            return
+        if raw is self.HALT:
+            sock.sendall(wire.HALTED)
+            self.final(True)
+        elif isinstance(raw, numbers.Integral) and not isinstance(raw, bool) and -2**63 <= int(raw) < 2**63:
+            sock.sendall(wire.action(int(raw)))
+        else:
+            sock.sendall(wire.BAD + repr(raw)[:200].encode("utf-8", "replace"))
+            self.final(False)
+
+    def serve(self) -> None:
+        sock = self.sock
+        who_m = f"manager {self.request['manager']!r}"
+        while True:
+            frame = sock.recv(wire.MAX_FRAME)
+            if not frame:
+                return
+            tag = frame[:1]
+            if tag == wire.UPDATE:
+                mode, a, (degree, features) = wire.unpack_update(frame)
+                obs = self.obs(degree, features)
+                try:
+                    self.manager.update(a, obs)
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail(who_m, exc)
+                    continue
+                self.belief.invalidate()
+                if getattr(self.manager, "status", "ok") == "exhausted":
+                    sock.sendall(wire.EXHAUSTED)
+                    self.final(False)
+                    continue
+                self.after(mode, obs)
+            elif tag == wire.RESET:
+                try:
+                    self.strategy.reset(wire.unpack_seed(frame))
+                    sock.sendall(wire.DONE)
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail(f"strategy {self.request['strategy']!r}", exc, final=False)
+            elif tag == wire.START:
+                mode, (degree, features) = wire.unpack_start(frame)
+                obs = self.obs(degree, features)
+                try:
+                    self.manager.start(obs)
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail(who_m, exc)
+                    continue
+                self.after(mode, obs)
+            elif tag == wire.SNAP:
+                try:
+                    doc = {"held": int(self.manager.held), "ranked": self.manager.ranked(),
+                           "status": str(getattr(self.manager, "status", "ok")),
+                           "recoveries": [list(r) for r in getattr(self.manager, "recoveries", [])]}
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail(who_m, exc, final=False)
+                    continue
+                sock.sendall(wire.DONE)
+                wire.send_blob(sock, doc)
+            elif tag == wire.AGAIN:
+                try:
+                    self.new_manager()
+                    sock.sendall(wire.DONE)
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail(who_m, exc, final=False)
+
+
+def child(sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
+    """Build the trial's strategy and manager, say hello (``K``, or ``e`` and why
+    not), then serve the referee's frames until it closes the socket."""
+    limit = _vm_size() + int(request["memory_mb"]) * 2**20
+    try:
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    except (ValueError, OSError):
+        pass
+    try:
+        session = _Session(sock, request, reg)
+    except BaseException as exc:  # noqa: BLE001
+        sock.sendall(wire.FAILED)
+        wire.send_blob(sock, _failure("building the strategy and manager", exc))
+        return
+    sock.sendall(wire.DONE)
+    session.serve()
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -P -m topobench.contestant")
+    ap.add_argument("--fd", type=int, required=True, help="the socket passed by the referee")
+    group = ap.add_mutually_exclusive_group(required=True)
+    group.add_argument("--discover", metavar="PLUGIN")
+    group.add_argument("--zygote", action="store_true")
+    ap.add_argument("--plugins", default="", help="comma-separated entry point names the zygote loads")
+    args = ap.parse_args(argv)
+    sock = socket.socket(fileno=args.fd)
+    if args.discover is not None:
+        discover(args.discover, sock)
+    else:
+        zygote([p for p in args.plugins.split(",") if p], sock)
+
+
+if __name__ == "__main__":
+    main()
