@@ -46,7 +46,7 @@ def _board_without_timing(doc):
 
 
 SMALL = [{"name": "strategies", "suites": [{"suite": "ci-tiny"}, {"suite": "paper-10-1.2", "worlds": 4}],
-          "manager": "hma", "manager_options": {"n": 20}, "stop": "cover:5000", "exclude": ["bfet"]}]
+          "manager": "hma", "manager_options": {"n": 20}, "stop": "cover:5000", "entries": ["bft", "lbe", "random-walk"]}]
 
 
 def test_resume_after_sigkill_equals_an_uninterrupted_run(tmp_path):
@@ -133,7 +133,8 @@ def bad_site(tmp_path_factory):
 def test_misbehaving_plugins_get_their_status_and_the_competition_completes(tmp_path, bad_site):
     comp = _competition(tmp_path / "c.json", [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 2}],
                                                "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:3000",
-                                               "exclude": ["bfet", "bft"]}], time_limit=4, memory_mb=400)
+                                               "entries": ["raiser", "hanger", "invalid", "hog", "lbe",
+                                                           "random-walk"]}], time_limit=4, memory_mb=400)
     res = tmp_path / "r.jsonl"
     env = {"PYTHONPATH": os.pathsep.join([str(bad_site), os.environ.get("PYTHONPATH", "")]),
            "TOPOBENCH_PLUGINS": "bad,randomwalk"}
@@ -159,7 +160,7 @@ def test_misbehaving_plugins_get_their_status_and_the_competition_completes(tmp_
 def test_local_and_dask_give_identical_records(tmp_path):
     comp = _competition(tmp_path / "c.json", [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 4}],
                                                "manager": "hma", "manager_options": {"n": 20}, "stop": "cover:3000",
-                                               "exclude": ["bfet"]}])
+                                               "entries": ["bft", "lbe", "random-walk"]}])
     a, b = tmp_path / "local.jsonl", tmp_path / "dask.jsonl"
     r1 = run_cli("compete", str(comp), "--results", str(a), "--out", str(tmp_path / "la"), "--workers", "2", env=ENV)
     r2 = run_cli("compete", str(comp), "--results", str(b), "--out", str(tmp_path / "lb"), "--workers", "2",
@@ -172,7 +173,7 @@ def test_local_and_dask_give_identical_records(tmp_path):
 def test_compete_on_a_pipe_is_readable(tmp_path):
     comp = _competition(tmp_path / "c.json", [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3}],
                                                "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:3000",
-                                               "exclude": ["bfet", "bft"]}])
+                                               "entries": ["lbe", "random-walk"]}])
     r = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"), env=ENV)
     assert r.code == 0, r.err
     assert "\x1b[" not in r.out

@@ -38,6 +38,20 @@ def _registry() -> Any:
     return reg
 
 
+def _catalog(validate: list[tuple[str, str, dict[str, Any]]] = [], sandbox: str = "auto",  # noqa: B006
+             plugins: bool = True) -> Any:
+    """The installed entries as data, from the contestant's discovery (no plugin code
+    runs in this process); plugins that failed to load are reported once each."""
+    from .harness.catalog import discover
+    from .plugins import restrict_to_builtins
+
+    restrict_to_builtins()
+    cat = discover(validate, sandbox, plugins=plugins)
+    for name, reason in cat.failures:
+        err.print(f"topobench: warning: plugin {name!r} not loaded: {reason}", markup=False, highlight=False)
+    return cat
+
+
 def _emit_json(doc: Any) -> None:
     sys.stdout.write(json.dumps(doc) + "\n")
 
@@ -102,34 +116,53 @@ def run(
     save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
     record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in the recording"),
+    time_limit: float = typer.Option(600.0, "--time-limit", min=0.001, help="wall-time limit of the trial, seconds"),
+    memory_mb: int = typer.Option(2048, "--memory-mb", min=64, help="memory budget of the contestant, MB"),
+    sandbox: str = typer.Option("auto", "--sandbox", help="how the contestant is confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
-    """Run one trial and score it.  Exit 0 when the trial ran (whatever it
-    solved), 1 when the strategy or manager failed (status error/invalid)."""
+    """Run one trial and score it, refereed as in a competition: the strategy and
+    manager run in a sandboxed contestant process (a plugin's prints go to its
+    output, shown as the result's stderr tail on failure).  Exit 0 when the
+    trial ran (whatever it solved), 1 when the strategy or manager failed
+    (status error/invalid/timeout/oom)."""
+    from .harness.catalog import referee_registry
     from .harness.infer import write_log
-    from .harness.trial import run_trial
+    from .harness.isolation import Limits
+    from .harness.referee import ContestantPool, referee_trial
     from .options import parse_kv
+    from .plugins import builtin_registry
     from .protocols import TrialSpec
     from .reports import print_result
 
-    reg = _registry()
     spec = TrialSpec(world=world, strategy=strategy, strategy_options=parse_kv(strategy_option), manager=manager,
                      manager_options=parse_kv(manager_option), stop=stop, features=_features(features), seed=seed)
+    builtins = builtin_registry()
+    suite = world.rpartition(":")[0]
+    need_plugins = (strategy not in builtins.entries["strategy"] or manager not in builtins.entries["manager"]
+                    or (not Path(world).is_file() and suite not in builtins.entries["suite"]))
+    cat = _catalog([("strategy", strategy, spec.strategy_options), ("manager", manager, spec.manager_options)],
+                   sandbox, plugins=need_plugins)
+    cat.check_options("strategy", strategy, spec.strategy_options)
+    cat.check_options("manager", manager, spec.manager_options)
     observer = None
     if record is not None:
-        from .recording import TrialRecorder
-
-        from .recording import recording_id
+        from .recording import TrialRecorder, recording_id
 
         observer = TrialRecorder(record, recording_id=recording_id(spec.model_dump_json()), top_k=record_top)
-    outcome = run_trial(spec, reg, observer=observer)
+    with ContestantPool(sandbox, memory_mb) as pool:
+        refereed = referee_trial(spec, Limits(time_limit, memory_mb, sandbox=sandbox),
+                                 cat.plugins_for(strategy, manager), pool, referee_registry(cat), observer)
+    outcome = refereed.outcome
+    if refereed.stderr_tail and not as_json:
+        err.print(f"the contestant's output ends:\n{refereed.stderr_tail}", markup=False, highlight=False)
     if save_log is not None:
         write_log(outcome.log, save_log)
     if as_json:
         _emit_json(outcome.result.model_dump(mode="json"))
     else:
         print_result(out, spec, outcome.result)
-    if outcome.result.status in ("error", "invalid"):
+    if outcome.result.status in ("error", "invalid", "timeout", "oom"):
         raise typer.Exit(1)
 
 
@@ -217,22 +250,26 @@ def compete(
     record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
     record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in each recording"),
+    all_installed: bool = typer.Option(False, "--all-installed", help="every installed entry of each track's kind, "
+                                       "not only those the competition names (the local loop of a plugin author)"),
+    sandbox: str = typer.Option("auto", "--sandbox", help="how contestants are confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
-    """Run a competition: isolated trials, resumable results, leaderboard files."""
+    """Run a competition: refereed, sandboxed trials, resumable results, leaderboard files."""
     from .competitions import load_competition
     from .harness.compete import compete as run_compete
+    from .harness.plan import validation_requests
     from .leaderboard import rich_tables
 
-    reg = _registry()
     comp = load_competition(competition)
+    reg = _catalog(validation_requests(comp), sandbox)
     res_path = results or Path("results") / f"{comp.name}.jsonl"
     log = err if as_json else out
     from .harness.compete import RecordPlan
 
     plan = RecordPlan.parse(record, record_only, record_top) if record is not None else None
     outcome = run_compete(comp, reg, res_path, out_dir, log, executor, workers, scheduler, force, track or None,
-                          entry or None, record=plan)
+                          entry or None, record=plan, all_installed=all_installed, sandbox=sandbox)
     if as_json:
         _emit_json(outcome.board)
     else:

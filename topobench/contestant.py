@@ -96,7 +96,8 @@ def discover(plugin: str, sock: socket.socket) -> None:
     doc["failures"] = [list(f) for f in reg.failures]
     mine = [e for e in reg.all() if e.plugin == plugin]
     doc["entries"] = [e.describe() for e in mine if e.kind != "suite"]
-    for kind, name, options in request.get("validate", []):
+    defaults = [[e.kind, e.name, {}] for e in mine if e.kind != "suite"]
+    for kind, name, options in request.get("validate", []) + defaults:
         entry = next((e for e in mine if e.kind == kind and e.name == name), None)
         if entry is None:
             continue
@@ -122,7 +123,11 @@ def discover(plugin: str, sock: socket.socket) -> None:
 def zygote(plugins: list[str], ctl: socket.socket) -> None:
     from .harness import warm  # noqa: F401 - the built-in kernels, compiled or loaded once here
 
+    import gc
+
     reg = _registry(plugins)
+    gc.collect()
+    gc.freeze()  # the children's collector then never writes to (and copies) the zygote's pages
     wire.send_blob(ctl, {"plugins": reg.plugins, "failures": [list(f) for f in reg.failures]})
     while True:
         try:

@@ -1,11 +1,16 @@
 """Competitions: versioned pydantic files shipped in the package.
 
-A competition names its tracks; each track runs every registered entry of
-one kind against fixed suites, with everything else held fixed:
+A competition names its tracks; each track runs the entries it lists
+(``entries``) of one kind against fixed suites, with everything else held fixed:
 
-* ``strategies`` — every registered strategy with the reference manager;
-* ``managers`` — every registered manager (default options) with one strategy
+* ``strategies`` — the listed strategies with the reference manager;
+* ``managers`` — the listed managers (default options) with one strategy
   (LBE p = 0.99); memory matters most here.
+
+Entries are explicit: installing a package enrols nothing.  A track without
+``entries`` runs the built-in entries of its kind; ``compete --entry NAME``
+runs the named entries instead and ``--all-installed`` every installed one
+(the plugin author's local loop).
 
 Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
 Trial seeds are common to all entries of a track (common random numbers): the
@@ -46,6 +51,9 @@ class Track(BaseModel):
     stop: str = "cover:20000"
     features: FeatureSettings | None = None
     exclude: list[str] = Field(default_factory=list, description="entry names left out of this track")
+    entries: list[str] | None = Field(None, description="the entries this track runs (strategies, or managers in "
+                                      "the managers track); null: the built-in ones, never an installed plugin "
+                                      "unless named here, by --entry or by --all-installed")
 
 
 class Competition(BaseModel):
@@ -103,6 +111,9 @@ class Task(BaseModel):
     ident: dict[str, Any]
     spec: TrialSpec
     kind: str | None = None
+    #: the plugins (entry point names) whose code the trial's contestant loads, with
+    #: the content hash each must have on the machine that runs it
+    plugins: dict[str, str] = {}
 
 
 __all__ = ["Competition", "SuitePlan", "Task", "Track", "load_competition", "shipped_names", "trial_seed"]

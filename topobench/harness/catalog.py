@@ -238,11 +238,13 @@ def _tail(path: str, n: int = 300) -> str:
     return " | ".join(data.decode("utf-8", "replace").strip().splitlines()[-3:])
 
 
-def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: str = "auto") -> Catalog:
+def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: str = "auto",
+             plugins: bool = True) -> Catalog:
     """The catalog of the built-ins and every installed plugin (see the module docstring).
 
     ``validate`` names ``(kind, name, options)`` triples to check, whichever
     plugin provides them; :meth:`Catalog.check_options` answers for them.
+    ``plugins=False``: the built-ins alone, no contestant started.
     """
     from ..suites import Suite, suite_hash
     from ..worlds.world import World, WorldSpec
@@ -257,7 +259,7 @@ def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: 
         if e.kind in _STATE:
             cat.entries[e.kind][e.name] = EntryInfo(e.kind, e.name, BUILTIN, builtin_distribution(), e.description,
                                                     e.options.model_json_schema())
-    found, refused = installed_plugins()
+    found, refused = installed_plugins() if plugins else ({}, [])
     cat.failures += refused
     request = {"validate": [list(v) for v in validate]}
     if found:

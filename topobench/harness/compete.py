@@ -24,7 +24,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .. import leaderboard
 from ..competitions import Competition, Task
-from ..plugins import Registry
+from .catalog import Catalog, referee_registry
 from .executors import run_tasks
 from .isolation import Limits
 from .plan import plan
@@ -91,28 +91,29 @@ def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
     return {"key": task.key, **task.ident, "result": result}
 
 
-def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | None, console: Console,
+def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None, console: Console,
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
-            record: RecordPlan | None = None) -> CompeteOutcome:
-    tasks = plan(comp, reg, tracks, entries)
+            record: RecordPlan | None = None, all_installed: bool = False, sandbox: str = "auto") -> CompeteOutcome:
+    tasks = plan(comp, cat, tracks, entries, all_installed)
+    reg = referee_registry(cat)
     store = ResultsStore(results)
     if store.dropped_torn_line:
         console.print(f"note: dropped a torn last line of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]
     skipped = len(tasks) - len(todo)
-    limits = Limits(comp.time_limit_s, comp.memory_mb)
+    limits = Limits(comp.time_limit_s, comp.memory_mb, sandbox=sandbox)
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
     recordings = record.upfront(todo) if record else {}
     if todo:
-        failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings)
+        failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg)
     if record is not None and record.mode == "failed":
         bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
         if bad:
             console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
-            for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}):
+            for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}, reg):
                 pass
     env = leaderboard.environment()
     mp = meta_path(results)
@@ -125,12 +126,12 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
 
 
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
-                      workers: int | None, scheduler: str | None, recordings: dict[str, Any]) -> int:
+                      workers: int | None, scheduler: str | None, recordings: dict[str, Any], reg: Any = None) -> int:
     """Run ``todo``, appending each result to ``store`` as it arrives, with progress
     on ``console``; returns how many failed (also used by ``reproduce``)."""
     failed = 0
     t0 = time.monotonic()
-    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

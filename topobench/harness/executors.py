@@ -1,17 +1,23 @@
 """Where trials run: ``local`` (a pool on this machine) or ``dask`` (a cluster).
 
-Both call :func:`~topobench.harness.isolation.run_isolated` for each trial, so
-a trial's process, limits and result are the same wherever it runs; only the
-measured times differ.  Results stream back as trials finish, and the caller
-appends each to the store at once.
+Both run each plain trial through :func:`~topobench.harness.referee.referee_trial`
+— the referee in a thread of the executor's process, the contestant in a
+sandboxed process forked from a per-slot zygote — and each trusted trial kind
+through :func:`~topobench.harness.isolation.run_isolated`, so a trial's
+processes, limits and result are the same wherever it runs; only the measured
+times differ.  Results stream back as trials finish, and the caller appends
+each to the store at once.
 
-``local``: ``workers`` threads in this process, each waiting on one isolated
-trial process at a time (default: one per core).
+``local``: ``workers`` threads in this process, each refereeing one trial at a
+time (default: one per core), sharing one :class:`ContestantPool`.
 
 ``dask``: ``client.map(..., pure=False)`` on a ``distributed`` cluster — the
 scheduler at ``scheduler`` or, without one, a ``LocalCluster`` of ``workers``
-single-threaded worker processes.  Each Dask task runs its trial in its own
-isolated process, forked from a forkserver inside the Dask worker.
+single-threaded worker processes.  Each worker keeps its own pool and, before
+its first trial, checks that every plugin the trial needs is installed there
+with the client's content hash (else an
+:class:`~topobench.errors.InfrastructureError` ``plugin-mismatch``, never a
+result).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from typing import Any
 from ..competitions import Task
 from ..errors import OptionError
 from .isolation import Limits, run_isolated
+from .referee import ContestantPool
 
 EXECUTORS = ("local", "dask")
 
@@ -35,8 +42,54 @@ def default_workers() -> int:
 Record = tuple[str, str, int] | None
 
 
-def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Record = None,
-               kind: str | None = None) -> dict[str, Any]:
+def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool, reg: Any = None) -> dict[str, Any]:
+    """One task's result payload: a trial kind in the trusted forkserver, a plain
+    trial refereed against a contestant from ``pool``.  An option the contestant
+    refuses becomes the entry's ``error``; an infrastructure failure propagates."""
+    if task.kind is not None:
+        return run_isolated(task.spec, limits, record, task.kind)
+    from ..errors import OptionError
+    from ..protocols import TrialResult
+    from .referee import referee_trial
+
+    observer = None
+    if record is not None:
+        from ..recording import TrialRecorder
+
+        observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
+    try:
+        return referee_trial(task.spec, limits, tuple(sorted(task.plugins)), pool, reg, observer).payload()
+    except OptionError as exc:
+        return {**TrialResult(status="error", reason=str(exc)).model_dump(mode="json"), "peak_rss": None}
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_state(limits: Limits, plugins: dict[str, str]) -> tuple[ContestantPool, Any]:
+    """This Dask worker's contestant pool and referee registry, made once; and the
+    check that its plugins are the client's (same content hash), before any trial."""
+    from ..errors import InfrastructureError
+    from ..plugins import restrict_to_builtins
+    from .catalog import discover, plugin_fingerprints, referee_registry
+
+    theirs = plugin_fingerprints(plugins)
+    for name, want in plugins.items():
+        if theirs[name] != want:
+            what = "is not installed" if theirs[name] == "missing" else "differs from the client's (content hash)"
+            raise InfrastructureError("plugin-mismatch", f"plugin {name!r} {what} on this worker")
+    key = f"{limits.sandbox}/{limits.memory_mb}"
+    if key not in _WORKER:
+        import atexit
+
+        restrict_to_builtins()
+        pool = ContestantPool(limits.sandbox, limits.memory_mb)
+        atexit.register(pool.close)
+        _WORKER[key] = (pool, referee_registry(discover(sandbox=limits.sandbox)))
+    return _WORKER[key]
+
+
+def dask_trial(task_json: str, limits: Limits, record: Record = None) -> dict[str, Any]:
     """The task a Dask worker runs (importable by name, as Dask requires).
 
     Dask starts its worker processes as daemons, and multiprocessing refuses
@@ -46,19 +99,21 @@ def dask_trial(spec_json: str, time_limit_s: float, memory_mb: int, record: Reco
     """
     import multiprocessing
 
-    from ..protocols import TrialSpec
-
     proc = multiprocessing.current_process()
     if proc.daemon:
         proc._config["daemon"] = False  # type: ignore[attr-defined]
+    task = Task.model_validate_json(task_json)
+    if task.kind is not None:
+        return run_isolated(task.spec, limits, record, task.kind)
+    pool, reg = _worker_state(limits, task.plugins)
+    return run_one(task, limits, record, pool, reg)
 
-    return run_isolated(TrialSpec.model_validate_json(spec_json), Limits(time_limit_s, memory_mb), record, kind)
 
-
-def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record]
+def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None
               ) -> Iterator[tuple[Task, dict[str, Any]]]:
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {pool.submit(run_isolated, t.spec, limits, records.get(t.key), t.kind): t for t in tasks}
+    with ContestantPool(limits.sandbox, limits.memory_mb) as contestants, \
+            ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        futs = {pool.submit(run_one, t, limits, records.get(t.key), contestants, reg): t for t in tasks}
         try:
             for f in as_completed(futs):
                 yield futs[f], f.result()
@@ -81,9 +136,8 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        futs = client.map(dask_trial, [t.spec.model_dump_json() for t in tasks],
-                          [limits.time_limit_s] * len(tasks), [limits.memory_mb] * len(tasks),
-                          [records.get(t.key) for t in tasks], [t.kind for t in tasks], pure=False)
+        futs = client.map(dask_trial, [t.model_dump_json() for t in tasks], [limits] * len(tasks),
+                          [records.get(t.key) for t in tasks], pure=False)
         index = {f.key: t for f, t in zip(futs, tasks)}
         for f in dask_completed(futs):
             yield index[f.key], f.result()
@@ -94,13 +148,14 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
 
 
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
-              scheduler: str | None = None, records: dict[str, Record] | None = None
+              scheduler: str | None = None, records: dict[str, Record] | None = None, reg: Any = None
               ) -> Iterator[tuple[Task, dict[str, Any]]]:
-    """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial."""
+    """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial;
+    ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites)."""
     workers = workers or default_workers()
     records = records or {}
     if executor == "local":
-        return run_local(tasks, limits, workers, records)
+        return run_local(tasks, limits, workers, records, reg)
     if executor == "dask":
         return run_dask(tasks, limits, workers, scheduler, records)
     raise OptionError(f"unknown executor {executor!r}; use one of: {', '.join(EXECUTORS)}")

@@ -2,9 +2,14 @@
 
 A record's key is the sha256 of its canonical identity: competition name and
 version, track, suite name, version and content hash, world index and repeat,
-the entry (name, plugin, plugin version) and every setting of the trial
-(strategy and manager with options, stop rule, features, seed).  Change any of
-them — a new plugin release, a re-generated suite — and the trial is new.
+the entry (name, plugin, plugin version, distribution and the content hash
+of its installed files), the content hash of every distribution whose code the
+trial runs (the entry's, its fixed counterpart's, topobench's own: harness and
+scorer), and every setting of the trial (strategy and manager with options,
+stop rule, features, seed).  Change any of them — a new plugin release, an
+edited plugin file, a re-generated suite — and the trial is new, so changed
+code never reuses stale results.  The hashes come from the catalog
+(:mod:`.catalog`), read from the files on disk, never from plugin code.
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ from typing import Any
 
 from ..competitions import Competition, Task, Track, trial_seed
 from ..errors import OptionError
-from ..plugins import Registry
+from ..plugins import BUILTIN
+from .catalog import Catalog, EntryInfo, referee_registry
 from ..protocols import TrialSpec
 
 
@@ -23,23 +29,63 @@ def _key(ident: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def entries_for(track: Track, reg: Registry) -> list[Any]:
+def entries_for(track: Track, cat: Catalog, entries: list[str] | None = None, all_installed: bool = False
+                ) -> list[EntryInfo]:
+    """The track's entries: ``entries`` (``--entry``) when given, else every
+    installed entry with ``all_installed``, else the track's own ``entries``
+    list, else the built-in entries of its kind — never a plugin nobody named."""
     kind = "manager" if track.name == "managers" else "strategy"
-    unknown = sorted(set(track.exclude) - set(reg.names(kind)))
+    unknown = sorted(set(track.exclude) - set(cat.names(kind)))
     if unknown:
         raise OptionError(f"track {track.name!r} excludes unknown {kind} {unknown[0]!r}")
-    return [reg.get(kind, n) for n in reg.names(kind) if n not in track.exclude]
+    if entries:
+        names = [n for n in entries if n in cat.entries[kind]]
+    elif all_installed:
+        names = [n for n in cat.names(kind) if n not in track.exclude]
+    elif track.entries is not None:
+        names = [n for n in track.entries if n not in track.exclude]
+        for n in names:
+            try:
+                cat.get(kind, n)
+            except OptionError as exc:
+                raise OptionError(f"track {track.name!r} names {exc}") from None
+    else:
+        names = [n for n in cat.names(kind) if cat.get(kind, n).plugin == BUILTIN and n not in track.exclude]
+    return [cat.get(kind, n) for n in names]
 
 
-def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
-         entries: list[str] | None = None) -> list[Task]:
+def validation_requests(comp: Competition) -> list[tuple[str, str, dict[str, Any]]]:
+    """The option dicts a plan will use, for the plugins' discovery to validate."""
+    out: list[tuple[str, str, dict[str, Any]]] = []
+    for track in comp.tracks:
+        if track.name == "managers":
+            out.append(("strategy", track.strategy, dict(track.strategy_options)))
+        else:
+            out.append(("manager", track.manager, dict(track.manager_options)))
+    return out
+
+
+def plan(comp: Competition, cat: Catalog, tracks: list[str] | None = None,
+         entries: list[str] | None = None, all_installed: bool = False) -> list[Task]:
+    if entries:
+        known = set(cat.entries["strategy"]) | set(cat.entries["manager"])
+        for n in entries:
+            if n not in known:
+                raise OptionError(f"--entry {n!r} is not an installed strategy or manager; installed: "
+                                  f"{', '.join(sorted(known))}")
+    reg = referee_registry(cat)
     tasks: list[Task] = []
     for track in comp.tracks:
         if tracks and track.name not in tracks:
             continue
-        chosen = entries_for(track, reg)
-        if entries:
-            chosen = [e for e in chosen if e.name in entries]
+        chosen = entries_for(track, cat, entries, all_installed)
+        fixed_kind = "strategy" if track.name == "managers" else "manager"
+        fixed_name = track.strategy if fixed_kind == "strategy" else track.manager
+        fixed_opts = dict(track.strategy_options if fixed_kind == "strategy" else track.manager_options)
+        fixed = cat.get(fixed_kind, fixed_name)
+        cat.check_options(fixed_kind, fixed_name, fixed_opts)
+        for e in chosen:
+            cat.check_options(e.kind, e.name, {})
         for sp in track.suites:
             suite = reg.get("suite", sp.suite).create()
             count = len(suite) if sp.worlds is None else min(sp.worlds, len(suite))
@@ -49,15 +95,18 @@ def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
                     for e in chosen:
                         if e.kind == "strategy":
                             s_name, s_opts = e.name, {}
-                            m_name, m_opts = track.manager, dict(track.manager_options)
+                            m_name, m_opts = track.manager, fixed_opts
                         else:
-                            s_name, s_opts = track.strategy, dict(track.strategy_options)
+                            s_name, s_opts = track.strategy, fixed_opts
                             m_name, m_opts = e.name, {}
+                        plugins = cat.plugins_for(s_name, m_name)
                         ident = {
                             "competition": comp.name, "competition_version": comp.version, "track": track.name,
                             "suite": sp.suite, "suite_version": suite.version, "suite_hash": suite.sha256,
                             "world": i, "repeat": rep, "entry": e.name, "plugin": e.plugin,
-                            "plugin_version": e.version, "strategy": s_name, "strategy_options": s_opts,
+                            "plugin_version": e.version, "distribution": e.dist.name, "content_hash": e.dist.content_hash,
+                            "code": {d.name: d.content_hash for d in (e.dist, fixed.dist, cat.dists[BUILTIN])},
+                            "strategy": s_name, "strategy_options": s_opts,
                             "manager": m_name, "manager_options": m_opts, "stop": track.stop,
                             "features": None if track.features is None else track.features.model_dump(),
                             "seed": seed,
@@ -65,5 +114,6 @@ def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
                         spec = TrialSpec(world=f"{sp.suite}:{i}", strategy=s_name, strategy_options=s_opts,
                                          manager=m_name, manager_options=m_opts, stop=track.stop,
                                          features=track.features, seed=seed)
-                        tasks.append(Task(key=_key(ident), ident=ident, spec=spec))
+                        tasks.append(Task(key=_key(ident), ident=ident, spec=spec,
+                                          plugins=cat.fingerprints(plugins)))
     return tasks

@@ -1,17 +1,20 @@
-"""Imported once by each isolation server before it forks trial processes.
+"""Imported once by each trusted trial server and each contestant zygote before
+they fork trial processes.
 
-Loading the plugins and running one tiny trial here means every forked trial
-starts with the registry built and the numba kernels already loaded, instead
-of paying ~0.2 s for them per trial.
+Running one tiny trial here means every forked trial starts with the numba
+kernels already loaded, instead of paying ~0.2 s for them per trial.  Only the
+built-ins are loaded, and the process-wide registry is restricted to them: the
+forkserver of trusted trial kinds must never import a plugin (a zygote loads
+its one plugin afterwards, explicitly).
 """
 
 from __future__ import annotations
 
-from ..plugins import registry
+from ..plugins import restrict_to_builtins
 from ..protocols import TrialSpec
 from .trial import run_trial
 
-registry()
+restrict_to_builtins()
 run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", manager_options={"n": 4}, stop="steps:30"))
 run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", stop="steps:30", features={"sigma": 4.0},
                     manager_options={"n": 4, "use_features": True}))
