@@ -573,7 +573,8 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
         raise InfrastructureError("sandbox", f"sandbox 'bwrap' is not available: {_bwrap_problem()}")
     tmpfs_bytes = str(spec.memory_bytes)
     hidden = ["/tmp"] + ([str(Path.home())] if uid is not None and str(Path.home()) != "/" else [])
-    mounts: list[str] = ["--size", tmpfs_bytes, "--tmpfs", "/tmp", "--size", tmpfs_bytes, "--tmpfs", "/dev/shm"]
+    mounts: list[str] = [arg for tmp in ("/tmp", "/dev/shm")
+                         for arg in ("--perms", "1777", "--size", tmpfs_bytes, "--tmpfs", tmp)]
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
     mounts += _bind_back(hidden, _python_paths(argv[0]), scratch)
     mounts += ["--chdir", str(scratch)]
