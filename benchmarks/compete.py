@@ -17,17 +17,20 @@ from pathlib import Path
 from topobench.competitions import load_competition
 from topobench.harness.executors import run_tasks
 from topobench.harness.isolation import Limits
-from topobench.harness.plan import plan
+from topobench.harness.catalog import discover, referee_registry
+from topobench.harness.plan import plan, validation_requests
 from topobench.harness.store import ResultsStore
 from topobench.harness.compete import record_of
-from topobench.plugins import registry
+
+
+REG = None
 
 
 def run(executor: str, workers: int, tasks, limits: Limits, scheduler: str | None = None) -> float:
     with tempfile.TemporaryDirectory() as d:
         store = ResultsStore(Path(d) / "r.jsonl")
         t0 = time.perf_counter()
-        for task, result in run_tasks(executor, tasks, limits, workers, scheduler):
+        for task, result in run_tasks(executor, tasks, limits, workers, scheduler, reg=REG):
             store.append(record_of(task, result))
         return time.perf_counter() - t0
 
@@ -47,8 +50,11 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--limit", type=int, default=None)
     args = ap.parse_args()
+    global REG
     comp = load_competition("standard")
-    tasks = plan(comp, registry())[: args.limit]
+    cat = discover(validation_requests(comp))
+    REG = referee_registry(cat)
+    tasks = plan(comp, cat)[: args.limit]
     limits = Limits(comp.time_limit_s, comp.memory_mb)
     print(f"standard competition: {len(tasks)} trials")
     times = {}

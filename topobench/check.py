@@ -10,31 +10,32 @@ object; per-step time and any exception are reported.  For a manager: the
 protocol; options; on the same worlds, under an LBE walk, it keeps at least
 one hypothesis in the export format and gives the same ranked set twice.
 
-A step that takes longer than ``STEP_TIMEOUT`` seconds is reported as a hang.
+Every walk is a refereed trial (:mod:`topobench.harness.referee`): the plugin
+runs in a sandboxed contestant under the same limits as in a competition, so
+a step that takes longer than ``STEP_TIMEOUT`` seconds (even a numba loop that
+never returns to Python) is killed and reported as a hang, and a memory hog
+meets the ``MEMORY_MB`` budget.  The options checks run in the plugin's
+discovery process; nothing of the plugin runs in this one.
 """
 
 from __future__ import annotations
 
-import signal
-import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any
 
-from pydantic import BaseModel, ValidationError
-
-from .belief import Belief
-from .errors import InvalidActionError, TopobenchError, TreeTooLargeError, one_line
-from .mapping.managers import HMAOptions, make_manager
-from .plugins import Entry, Registry
-from .protocols import HALT, HypothesisManager, Strategy
-from .robot import Robot, check_action
-from .strategies.lbe import LBE
+from .contestant import UNKNOWN_OPTION
+from .errors import OptionError, TopobenchError
+from .harness.catalog import Catalog, EntryInfo, referee_registry
+from .harness.isolation import Limits
+from .harness.referee import ContestantPool, Refereed, referee_walks
+from .plugins import BUILTIN
+from .protocols import TrialSpec
 from .suites import load_builtin_suite
 
 STEPS = 300
 MANAGER_STEPS = 40
 STEP_TIMEOUT = 5.0
+MEMORY_MB = 2048
 CHECK_SUITES = ("ci-tiny", "hard-tree", "hard-prism")
 EXPORT_KEYS = {"vertices", "pending", "closed", "degrees", "edges", "pending_ports", "position", "theta"}
 
@@ -63,10 +64,13 @@ class Report:
         self.checks.append(Check(name, ok, detail))
         return ok
 
-    def timing(self, seconds: list[float]) -> None:
-        if seconds:
-            self.step_us_mean = 1e6 * sum(seconds) / len(seconds)
-            self.step_us_max = 1e6 * max(seconds)
+    def timing(self, clocks: list[tuple[float, float, float]]) -> None:
+        """Mean and max per call of the timed method, the max leaving out each
+        walk's first call (a warm-up, not a step)."""
+        calls = sum(c[0] for c in clocks)
+        if calls:
+            self.step_us_mean = 1e6 * sum(c[1] for c in clocks) / calls
+            self.step_us_max = 1e6 * max(c[2] for c in clocks)
 
     def to_json(self) -> dict[str, Any]:
         return {"entry": self.entry, "kind": self.kind, "plugin": self.plugin, "ok": self.ok,
@@ -74,176 +78,167 @@ class Report:
                 "checks": [c.__dict__ for c in self.checks]}
 
 
-class _Hang(Exception):
-    pass
-
-
-@contextmanager
-def _deadline(seconds: float) -> Iterator[None]:
-    def fire(signum: int, frame: Any) -> None:
-        raise _Hang(f"no answer within {seconds:g} s")
-
-    old = signal.signal(signal.SIGALRM, fire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+def _check_options(rep: Report, entry: EntryInfo, cat: Catalog) -> bool:
     try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
-
-
-def _start(entry: Entry, protocol: type, implements: str) -> tuple[Report, Any, Any]:
-    """A report with the option, factory and protocol checks done, the options and
-    a fresh instance — or ``None`` for both when a check failed."""
-    rep = Report(entry.name, entry.kind, entry.plugin)
-    opts = _check_options(rep, entry)
-    if opts is None:
-        return rep, None, None
-    try:
-        inst = entry.create(opts)
-    except Exception as e:  # noqa: BLE001
-        rep.add(f"factory builds a {entry.kind}", False, one_line(e))
-        return rep, None, None
-    ok = isinstance(inst, protocol)
-    rep.add(f"implements {implements}", ok, "" if ok else f"{type(inst).__name__} lacks part of it")
-    return (rep, opts, inst) if ok else (rep, None, None)
-
-
-def _check_options(rep: Report, entry: Entry) -> BaseModel | None:
-    try:
-        opts = entry.make_options({})
+        cat.check_options(entry.kind, entry.name, {})
     except TopobenchError as e:
         rep.add("default options validate", False, str(e))
-        return None
+        return False
     rep.add("default options validate", True)
-    try:
-        entry.options(**{"__no_such_option__": 1})
-        rep.add("options forbid unknown keys", False, "set model_config = ConfigDict(extra='forbid')")
-    except ValidationError:
-        rep.add("options forbid unknown keys", True)
-    return opts
+    if entry.plugin == BUILTIN:
+        from .plugins import builtin_registry
+
+        model = builtin_registry().get(entry.kind, entry.name).options
+        refused = model.model_config.get("extra") == "forbid"
+    else:
+        try:
+            cat.check_options(entry.kind, entry.name, UNKNOWN_OPTION)
+            refused = False
+        except OptionError:
+            refused = True
+    rep.add("options forbid unknown keys", refused, "" if refused else "set model_config = ConfigDict(extra='forbid')")
+    return True
 
 
-def _worlds() -> list[tuple[str, Any]]:
+def _worlds() -> list[str]:
     out = []
     for name in CHECK_SUITES:
-        s = load_builtin_suite(name)
-        out += [(f"{name}:{i}", w) for i, w in enumerate(s.worlds)][: 8 if name == "ci-tiny" else 4]
+        n = len(load_builtin_suite(name))
+        out += [f"{name}:{i}" for i in range(n)][: 8 if name == "ci-tiny" else 4]
     return out
 
 
-def _walk(entry: Entry, opts: BaseModel, world: Any, seed: int, times: list[float], strategy: Any = None
-          ) -> tuple[list[Any], str | None]:
-    """Actions of one walk with an HMA belief; (actions, failure or None)."""
-    s = strategy if strategy is not None else entry.create(opts)
-    mgr = make_manager("hma", HMAOptions(n=20))
-    robot = Robot(world)
-    obs = robot.observe()
-    mgr.start(obs)
-    belief = Belief(mgr.ranked, lambda: mgr.held)
-    actions: list[Any] = []
-    try:
-        with _deadline(STEP_TIMEOUT):
-            s.reset(seed)
-        for _ in range(STEPS):
-            t0 = time.perf_counter()
-            with _deadline(STEP_TIMEOUT):
-                a = s.act(obs, belief)
-            times.append(time.perf_counter() - t0)
-            if a is HALT:
-                actions.append("HALT")
-                break
-            a = check_action(a, obs.degree)
-            actions.append(a)
-            obs = robot.move(a)
-            mgr.update(a, obs)
-            belief.invalidate()
-    except InvalidActionError as e:
-        return actions, f"invalid action at step {len(actions)}: {e}"
-    except _Hang as e:
-        return actions, f"hangs at step {len(actions)}: {e}"
-    except Exception as e:  # noqa: BLE001
-        return actions, f"raised at step {len(actions)}: {one_line(e)}"
-    return actions, None
+class _Runner:
+    """Refereed walks of one entry, under the check's limits."""
+
+    def __init__(self, cat: Catalog, pool: ContestantPool, steps: int) -> None:
+        self.cat, self.pool = cat, pool
+        self.reg = referee_registry(cat)
+        self.limits = Limits(time_limit_s=STEP_TIMEOUT * (steps + 10), memory_mb=MEMORY_MB,
+                             step_limit_s=STEP_TIMEOUT, sandbox=pool.sandbox)
+
+    def walks(self, spec: TrialSpec, walks: int = 1) -> list[Refereed]:
+        plugins = self.cat.plugins_for(spec.strategy, spec.manager)
+        return referee_walks(spec, self.limits, plugins, self.pool, self.reg, walks=walks)
 
 
-def check_strategy(entry: Entry) -> Report:
-    rep, opts, inst = _start(entry, Strategy, "reset(seed) and act(observation, belief)")
-    if inst is None:
+def _built(rep: Report, entry: EntryInfo, first: Refereed) -> bool:
+    """The factory and protocol checks, read off the first walk's start."""
+    res = first.outcome.result
+    reason = res.reason or ""
+    if res.status != "ok" and first.outcome.log.actions == [] and ("building" in reason or "does not implement" in reason):
+        protocol = "does not implement" in reason
+        rep.add(f"factory builds a {entry.kind}", protocol, "" if protocol else reason)
+        if protocol:
+            rep.add(f"implements {'reset(seed) and act(observation, belief)' if entry.kind == 'strategy' else 'start, update, ranked and held'}",
+                    False, reason)
+        return False
+    rep.add(f"factory builds a {entry.kind}", True)
+    rep.add("implements " + ("reset(seed) and act(observation, belief)" if entry.kind == "strategy"
+                             else "start, update, ranked and held"), True)
+    return True
+
+
+def _walk_failure(r: Refereed) -> str | None:
+    res, steps = r.outcome.result, len(r.outcome.log.actions)
+    if res.status in ("ok", "exhausted"):
+        return None
+    if res.status == "timeout":
+        return f"hangs at step {steps}: {res.reason}"
+    if res.status == "invalid":
+        return f"invalid action at step {steps}: {res.reason}"
+    if res.status == "oom":
+        return f"exceeds the {MEMORY_MB} MB budget at step {steps}: {res.reason}"
+    return f"raised at step {steps}: {res.reason}"
+
+
+def _actions(r: Refereed) -> list[Any]:
+    return list(r.outcome.log.actions) + (["HALT"] if r.outcome.result.halted else [])
+
+
+def check_strategy(entry: EntryInfo, cat: Catalog, pool: ContestantPool) -> Report:
+    rep = Report(entry.name, entry.kind, entry.plugin)
+    if not _check_options(rep, entry, cat):
         return rep
-    times: list[float] = []
+    run = _Runner(cat, pool, STEPS)
+    clocks: list[tuple[float, float, float]] = []
     failures, nondet = [], []
-    for ref, world in _worlds():
-        a1, f1 = _walk(entry, opts, world, 7, times)
+    for k, ref in enumerate(_worlds()):
+        spec = TrialSpec(world=ref, strategy=entry.name, manager="hma", manager_options={"n": 20},
+                         stop=f"steps:{STEPS}", seed=7)
+        same = run.walks(spec, walks=2)  # the second: the same object after a second reset
+        if k == 0 and not _built(rep, entry, same[0]):
+            return rep
+        clocks += [r.stats.act for r in same if r.stats is not None and r.stats.act is not None]
+        f1 = _walk_failure(same[0])
         if f1:
             failures.append(f"{ref}: {f1}")
             continue
-        a2, _ = _walk(entry, opts, world, 7, times)
-        a3, _ = _walk(entry, opts, world, 7, times, strategy=inst)
-        a4, _ = _walk(entry, opts, world, 7, times, strategy=inst)  # a second reset of the same object
-        if not (a1 == a2 == a3 == a4):
-            k = next((i for i, (x, y) in enumerate(zip(a1, a2)) if x != y), min(len(a1), len(a2)))
-            nondet.append(f"{ref}: walks with seed 7 differ from step {k}")
+        fresh = run.walks(spec)[0]
+        walks = [_actions(same[0])] + [_actions(r) for r in same[1:]] + [_actions(fresh)]
+        if len(walks) < 3 or any(w != walks[0] for w in walks):
+            other = next((w for w in walks[1:] if w != walks[0]), [])
+            a1 = walks[0]
+            i = next((j for j, (x, y) in enumerate(zip(a1, other)) if x != y), min(len(a1), len(other)))
+            nondet.append(f"{ref}: walks with seed 7 differ from step {i}")
     rep.add("valid actions on ci-tiny, hard-tree and hard-prism", not failures, "; ".join(failures[:3]))
     rep.add("same seed gives the same actions (fresh object and after a second reset)", not nondet,
             "; ".join(nondet[:3]))
-    rep.timing(times)
+    rep.timing(clocks)
     return rep
 
 
-def check_manager(entry: Entry) -> Report:
-    rep, opts, mgr = _start(entry, HypothesisManager, "start, update, ranked and held")
-    if mgr is None:
+def check_manager(entry: EntryInfo, cat: Catalog, pool: ContestantPool) -> Report:
+    rep = Report(entry.name, entry.kind, entry.plugin)
+    if not _check_options(rep, entry, cat):
         return rep
+    run = _Runner(cat, pool, MANAGER_STEPS)
     problems: list[str] = []
     refused: list[str] = []
-    times: list[float] = []
-    for ref, world in _worlds()[:10]:
+    clocks: list[tuple[float, float, float]] = []
+    for k, ref in enumerate(_worlds()[:10]):
+        spec = TrialSpec(world=ref, strategy="lbe", strategy_options={"p": 0.95}, manager=entry.name,
+                         stop=f"steps:{MANAGER_STEPS}", seed=3)
         outs = []
         for _ in range(2):
-            m = entry.create(opts)
-            robot, lbe = Robot(world), LBE(p=0.95)
-            lbe.reset(3)
-            obs = robot.observe()
-            try:
-                with _deadline(STEP_TIMEOUT):
-                    m.start(obs)
-                for _ in range(MANAGER_STEPS):
-                    a = lbe.act(obs, None)
-                    obs = robot.move(a)
-                    t0 = time.perf_counter()
-                    with _deadline(STEP_TIMEOUT):
-                        m.update(a, obs)
-                    times.append(time.perf_counter() - t0)
-                ranked = m.ranked()
-            except TreeTooLargeError:
+            r = run.walks(spec)[0]
+            if k == 0 and not outs and not _built(rep, entry, r):
+                return rep
+            if r.stats is not None and r.stats.update is not None:
+                clocks.append(r.stats.update)
+            res = r.outcome.result
+            if res.status == "error" and r.exc == "TreeTooLargeError":
                 refused.append(ref)  # an unpruned manager refusing past its cap, with the documented error
                 break
-            except TopobenchError as e:
-                problems.append(f"{ref}: {e}")
+            if res.status not in ("ok", "exhausted"):
+                problems.append(f"{ref}: {_walk_failure(r)}")
                 break
-            except Exception as e:  # noqa: BLE001
-                problems.append(f"{ref}: raised {one_line(e)}")
-                break
-            if not ranked or not EXPORT_KEYS <= set(ranked[0]):
+            if not r.outcome.ranked:
                 problems.append(f"{ref}: ranked() is empty or lacks {sorted(EXPORT_KEYS)}")
                 break
-            outs.append(ranked)
+            outs.append(r.outcome.ranked)
         if len(outs) == 2 and outs[0] != outs[1]:
             problems.append(f"{ref}: two runs on the same log rank differently")
     rep.add("keeps hypotheses in the export format, deterministically", not problems, "; ".join(problems[:3]))
     if refused:
         rep.add("refuses past its cap with TreeTooLargeError (allowed)", True, ", ".join(refused))
-    rep.timing(times)
+    rep.timing(clocks)
     return rep
 
 
-def run_checks(name: str, reg: Registry) -> list[Report]:
-    """Check the strategy or manager ``name``, or every entry of plugin ``name``."""
-    targets = [e for e in reg.all() if e.kind in ("strategy", "manager") and e.name == name]
-    if not targets:
-        targets = [e for e in reg.all() if e.kind in ("strategy", "manager") and e.plugin == name]
-    if not targets:
-        known = sorted({e.name for e in reg.all() if e.kind != "suite"} | set(reg.plugins))
+def targets(name: str, cat: Catalog) -> list[EntryInfo]:
+    """The strategy or manager ``name``, or every entry of plugin ``name``."""
+    found = [e for e in cat.all() if e.kind in ("strategy", "manager") and e.name == name]
+    if not found:
+        found = [e for e in cat.all() if e.kind in ("strategy", "manager") and e.plugin == name]
+    if not found:
+        known = sorted({e.name for e in cat.all() if e.kind != "suite"} | set(cat.plugins))
         raise TopobenchError(f"nothing to check called {name!r}; strategies, managers and plugins: {', '.join(known)}")
-    return [check_strategy(e) if e.kind == "strategy" else check_manager(e) for e in targets]
+    return found
+
+
+def run_checks(name: str, cat: Catalog, sandbox: str = "auto") -> list[Report]:
+    """Check the strategy or manager ``name``, or every entry of plugin ``name``."""
+    with ContestantPool(sandbox, MEMORY_MB) as pool:
+        return [check_strategy(e, cat, pool) if e.kind == "strategy" else check_manager(e, cat, pool)
+                for e in targets(name, cat)]

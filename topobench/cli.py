@@ -82,12 +82,19 @@ def _root(version: bool = typer.Option(False, "--version", help="print the versi
         raise typer.Exit()
 
 
+def _suite_rows(cat: Any) -> list[dict[str, Any]]:
+    from .harness.catalog import referee_registry
+
+    return [e.describe() for e in referee_registry(cat).all() if e.kind == "suite"]
+
+
 @app.command()
 def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
     """The registered world suites: version, worlds, vertex/edge counts and content hash."""
+    from .harness.catalog import referee_registry
     from .reports import suites_table
 
-    reg = _registry()
+    reg = referee_registry(_catalog())
     rows = []
     for name in reg.names("suite"):
         e = reg.get("suite", name)
@@ -193,11 +200,12 @@ def infer(
 
 @app.command("list")
 def list_entries(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
-    """Every registered strategy, manager and suite with its plugin, version and options."""
+    """Every installed strategy, manager and suite with its plugin, version, distribution,
+    content hash and options (read by each plugin's sandboxed discovery)."""
     from .reports import entries_table
 
-    reg = _registry()
-    rows = [e.describe() for e in reg.all()]
+    reg = _catalog()
+    rows = [e.describe() for e in reg.all()] + _suite_rows(reg)
     if as_json:
         _emit_json({"entries": rows, "plugins": reg.plugins,
                     "failures": [{"plugin": p, "reason": r} for p, r in reg.failures]})
@@ -208,13 +216,17 @@ def list_entries(as_json: bool = typer.Option(False, "--json", help="print JSON"
 @app.command()
 def check(
     name: str = typer.Argument(..., help="a strategy or manager name, or a plugin name (checks all its entries)"),
+    sandbox: str = typer.Option("auto", "--sandbox", help="how the plugin is confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Conformance check of a plugin's entries; exit 0 on pass, 1 on failure."""
-    from .check import run_checks
+    """Conformance check of a plugin's entries, run refereed and sandboxed as in a
+    competition; exit 0 on pass, 1 on failure."""
+    from .check import UNKNOWN_OPTION, run_checks
     from .reports import print_check
 
-    reports = run_checks(name, _registry())
+    # every entry may be the one checked: ask each plugin's discovery about an unknown key
+    probe = [(k, "*", UNKNOWN_OPTION) for k in ("strategy", "manager")]
+    reports = run_checks(name, _catalog(probe, sandbox), sandbox)
     if as_json:
         _emit_json({"ok": all(r.ok for r in reports), "reports": [r.to_json() for r in reports]})
     else:
@@ -318,9 +330,10 @@ def reproduce(
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials"),
 ) -> None:
     """Re-run the paper's experiments and write a report beside the paper's numbers (resumable)."""
+    from .plugins import restrict_to_builtins
     from .reproduce.report import reproduce as run_reproduce
 
-    _registry()
+    restrict_to_builtins()  # the experiments run built-in entries only
     console = out
     path = run_reproduce(list(names or []), quick, report, results, console, executor, workers)
     console.print(f"wrote {path}", markup=False)

@@ -38,12 +38,14 @@ import os
 import resource
 import socket
 import sys
+import time
 import traceback
 from typing import Any
 
 from . import wire
 
 MAX_REQUEST = 64 * 2**20
+UNKNOWN_OPTION = {"__no_such_option__": 1}  #: ``topobench check``'s probe of an options model
 
 
 def _vm_size() -> int:
@@ -94,15 +96,22 @@ def discover(plugin: str, sock: socket.socket) -> None:
         wire.send_blob(sock, doc)
         return
     doc["failures"] = [list(f) for f in reg.failures]
+    if plugin not in reg.plugins and not any(f[0] == plugin for f in reg.failures):
+        doc["failures"].append([plugin, "its entry point is not visible inside the contestant's sandbox (are its "
+                                        "files readable there?)"])
     mine = [e for e in reg.all() if e.plugin == plugin]
     doc["entries"] = [e.describe() for e in mine if e.kind != "suite"]
-    defaults = [[e.kind, e.name, {}] for e in mine if e.kind != "suite"]
-    for kind, name, options in request.get("validate", []) + defaults:
-        entry = next((e for e in mine if e.kind == kind and e.name == name), None)
-        if entry is None:
-            continue
+    wanted = [[e.kind, e.name, {}] for e in mine if e.kind != "suite"]
+    for kind, name, options in request.get("validate", []):
+        wanted += [[kind, e.name, options] for e in mine if e.kind == kind and name in (e.name, "*")]
+    for kind, name, options in wanted:
+        entry = next(e for e in mine if e.kind == kind and e.name == name)
         try:
-            doc["validated"].append([kind, name, options, entry.make_options(options).model_dump(mode="json"), None])
+            if options == UNKNOWN_OPTION:  # the check's probe: does the model itself refuse unknown keys?
+                normal = entry.options(**options).model_dump(mode="json")
+            else:
+                normal = entry.make_options(options).model_dump(mode="json")
+            doc["validated"].append([kind, name, options, normal, None])
         except Exception as exc:  # noqa: BLE001 - a plugin's options model may raise anything
             doc["validated"].append([kind, name, options, None, _failure(f"{kind} {name!r}", exc)["reason"]])
     for e in mine:
@@ -166,8 +175,26 @@ def zygote(plugins: list[str], ctl: socket.socket) -> None:
         ctl.sendall(b"X" + str(os.waitstatus_to_exitcode(status)).encode())
 
 
-def _stats(manager: Any) -> dict[str, Any]:
+class _Clock:
+    """Calls and seconds of one method, the first call (a warm-up) apart from the max."""
+
+    def __init__(self) -> None:
+        self.n, self.total, self.max = 0, 0.0, 0.0
+
+    def add(self, seconds: float) -> None:
+        self.n += 1
+        self.total += seconds
+        if self.n > 1 and seconds > self.max:
+            self.max = seconds
+
+    def doc(self) -> list[float]:
+        return [self.n, self.total, self.max]
+
+
+def _stats(manager: Any, clocks: dict[str, _Clock] | None = None) -> dict[str, Any]:
     out: dict[str, Any] = {"peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+    for name, clock in (clocks or {}).items():
+        out[name] = clock.doc()
     for name, cast in (("max_held", int), ("peak_bytes", int), ("wall_s", float)):
         try:
             out[name] = cast(getattr(manager, name, 0))
@@ -181,7 +208,7 @@ class _Session:
 
     def __init__(self, sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
         from .belief import Belief
-        from .protocols import HALT, Observation
+        from .protocols import HALT, Observation, Strategy
 
         self.sock, self.request, self.reg = sock, request, reg
         self.HALT, self.Observation, self.Belief = HALT, Observation, Belief
@@ -190,10 +217,19 @@ class _Session:
         self.s_opts = self.s_entry.make_options(request["strategy_options"])
         self.m_opts = self.m_entry.make_options(request["manager_options"])
         self.strategy = self.s_entry.create(self.s_opts)
+        if not isinstance(self.strategy, Strategy):
+            raise TypeError(f"strategy {request['strategy']!r}: {type(self.strategy).__name__} does not implement "
+                            "reset(seed) and act(observation, belief)")
+        self.clocks = {"act": _Clock(), "update": _Clock()}
         self.new_manager()
 
     def new_manager(self) -> None:
+        from .protocols import HypothesisManager
+
         self.manager = self.m_entry.create(self.m_opts)
+        if not isinstance(self.manager, HypothesisManager):
+            raise TypeError(f"manager {self.request['manager']!r}: {type(self.manager).__name__} does not implement "
+                            "start, update, ranked and held")
         self.belief = self.Belief(self.manager.ranked, lambda: self.manager.held)
 
     def obs(self, degree: int, features: tuple[float, ...] | None) -> Any:
@@ -205,7 +241,7 @@ class _Session:
             self.final(False)
 
     def final(self, with_ranked: bool) -> None:
-        doc: dict[str, Any] = {"stats": _stats(self.manager)}
+        doc: dict[str, Any] = {"stats": _stats(self.manager, self.clocks)}
         if with_ranked:
             try:
                 doc["ranked"] = self.manager.ranked()
@@ -224,7 +260,9 @@ class _Session:
             self.final(True)
             return
         try:
+            t0 = time.perf_counter()
             raw = self.strategy.act(obs, self.belief)
+            self.clocks["act"].add(time.perf_counter() - t0)
         except BaseException as exc:  # noqa: BLE001
             sock.sendall(wire.FAILED)
             self.fail(f"strategy {self.request['strategy']!r}", exc)
@@ -250,7 +288,9 @@ class _Session:
                 mode, a, (degree, features) = wire.unpack_update(frame)
                 obs = self.obs(degree, features)
                 try:
+                    t0 = time.perf_counter()
                     self.manager.update(a, obs)
+                    self.clocks["update"].add(time.perf_counter() - t0)
                 except BaseException as exc:  # noqa: BLE001
                     sock.sendall(wire.FAILED)
                     self.fail(who_m, exc)

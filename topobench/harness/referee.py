@@ -128,6 +128,9 @@ class _Stats(BaseModel):
     peak_bytes: Annotated[int, Field(strict=True, ge=0)] = 0
     wall_s: Annotated[float, Field(ge=0)] = 0.0
     peak_rss: Annotated[int, Field(strict=True, ge=0)] = 0
+    #: [calls, total seconds, max seconds after the first call] of the strategy's act and the manager's update
+    act: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
+    update: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] | None = None
 
 
 class _FailureDoc(BaseModel):
@@ -187,6 +190,7 @@ class Contestant:
         self.snapshot: _Snapshot | None = None
         self.manager_status = "ok"
         self.steps = 0
+        self.exc: str | None = None  #: the class name of the last exception the contestant reported
 
     # -- transport ---------------------------------------------------------------------
     def _raise(self, fault: TrialFault) -> None:
@@ -244,6 +248,7 @@ class Contestant:
 
     def _failure(self) -> TrialFault:
         doc: _FailureDoc = self._blob(_FAILURE)
+        self.exc = doc.exc
         status = "error" if doc.status == "options" else doc.status
         return TrialFault(status, doc.reason)
 
@@ -258,6 +263,7 @@ class Contestant:
         frame = self._recv()
         if frame[:1] == wire.FAILED:
             doc: _FailureDoc = self._blob(_FAILURE)
+            self.exc = doc.exc
             if doc.status == "options":
                 raise OptionError(doc.reason)
             self.fault = TrialFault(doc.status, doc.reason)
@@ -588,6 +594,8 @@ class Refereed:
     outcome: TrialOutcome
     peak_rss: int | None
     stderr_tail: str | None
+    stats: _Stats | None = None
+    exc: str | None = None  #: the class of the exception the contestant reported, if any
 
     def payload(self) -> dict[str, Any]:
         """TrialResult fields plus ``peak_rss``, as a results line stores them."""
@@ -607,6 +615,14 @@ def referee_trial(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
     contestant refuses is an :class:`~topobench.errors.OptionError`; a sandbox
     that cannot start, an :class:`~topobench.errors.InfrastructureError`.
     """
+    return referee_walks(spec, limits, plugins, pool, reg, observer)[0]
+
+
+def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], pool: ContestantPool,
+                  reg: Any = None, observer: TrialObserver | None = None, walks: int = 1) -> list[Refereed]:
+    """:func:`referee_trial`, and with ``walks > 1`` the same trial again on the same
+    contestant child: a fresh manager, the same strategy object reset again
+    (``topobench check``'s determinism test).  Each walk has its own limits."""
     from ..plugins import builtin_registry
 
     zygote = pool.zygote(plugins)
@@ -618,15 +634,29 @@ def referee_trial(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
         zygote.close()  # died between trials (e.g. a killpg of the last one): a fresh one
         zygote = pool.zygote(plugins)
         conn, offset = zygote.begin(request, limits)
+    done: list[Refereed] = []
     try:
         try:
             conn.hello()
         except TrialFault:
             pass  # kept in conn.fault: the trial reports it at its first call
-        outcome = run_trial(spec, reg or builtin_registry(), observer=observer,
-                            agents=lambda stop, robot: (RemoteStrategy(conn), RemoteManager(conn, stop, robot)))
+        for k in range(walks):
+            if k:
+                if conn.fault is not None:
+                    break
+                conn.deadline = time.monotonic() + limits.time_limit_s
+                try:
+                    conn.again()
+                except TrialFault:
+                    pass
+            outcome = run_trial(spec, reg or builtin_registry(), observer=observer if k == 0 else None,
+                                agents=lambda stop, robot: (RemoteStrategy(conn), RemoteManager(conn, stop, robot)))
+            final = conn.final
+            done.append(Refereed(outcome, final.stats.peak_rss or None if final is not None else None, None,
+                                 final.stats if final is not None else None, conn.exc))
     finally:
         zygote.end(conn)
-    peak = conn.final.stats.peak_rss if conn.final is not None else None
-    tail = zygote.tail(offset) if outcome.result.status not in ("ok", "exhausted") else None
-    return Refereed(outcome, peak or None, tail)
+    for r in done:
+        if r.outcome.result.status not in ("ok", "exhausted"):
+            r.stderr_tail = zygote.tail(offset)
+    return done
