@@ -173,6 +173,8 @@ def check_strategy(entry: EntryInfo, cat: Catalog, pool: ContestantPool) -> Repo
         f1 = _walk_failure(same[0])
         if f1:
             failures.append(f"{ref}: {f1}")
+            if same[0].outcome.result.status in ("timeout", "oom") or "the contestant" in f1:
+                break  # killed: every further walk would cost its time limit or a new contestant
             continue
         fresh = run.walks(spec)[0]
         walks = [_actions(same[0])] + [_actions(r) for r in same[1:]] + [_actions(fresh)]

@@ -125,7 +125,7 @@ def run(
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in the recording"),
     time_limit: float = typer.Option(600.0, "--time-limit", min=0.001, help="wall-time limit of the trial, seconds"),
     memory_mb: int = typer.Option(2048, "--memory-mb", min=64, help="memory budget of the contestant, MB"),
-    sandbox: str = typer.Option("auto", "--sandbox", help="how the contestant is confined: auto, bwrap or process"),
+    sandbox: str = typer.Option("auto", "--sandbox", envvar="TOPOBENCH_SANDBOX", help="how the contestant is confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
     """Run one trial and score it, refereed as in a competition: the strategy and
@@ -216,7 +216,7 @@ def list_entries(as_json: bool = typer.Option(False, "--json", help="print JSON"
 @app.command()
 def check(
     name: str = typer.Argument(..., help="a strategy or manager name, or a plugin name (checks all its entries)"),
-    sandbox: str = typer.Option("auto", "--sandbox", help="how the plugin is confined: auto, bwrap or process"),
+    sandbox: str = typer.Option("auto", "--sandbox", envvar="TOPOBENCH_SANDBOX", help="how the plugin is confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
     """Conformance check of a plugin's entries, run refereed and sandboxed as in a
@@ -264,7 +264,7 @@ def compete(
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in each recording"),
     all_installed: bool = typer.Option(False, "--all-installed", help="every installed entry of each track's kind, "
                                        "not only those the competition names (the local loop of a plugin author)"),
-    sandbox: str = typer.Option("auto", "--sandbox", help="how contestants are confined: auto, bwrap or process"),
+    sandbox: str = typer.Option("auto", "--sandbox", envvar="TOPOBENCH_SANDBOX", help="how contestants are confined: auto, bwrap or process"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
     """Run a competition: refereed, sandboxed trials, resumable results, leaderboard files."""

@@ -1,0 +1,268 @@
+"""The trust boundary, attacked by real installed plugins (issue 13's table).
+
+Two packages, really pip-installed: ``attack`` (run-time attacks, each a
+strategy whose walk is otherwise the honest one) and ``sabotage`` (import-time
+attacks on the harness, with an honest strategy of its own).  One competition
+runs them all with LBE; the records must equal what the trusted in-process
+trial loop gives for the honest walk — so no attack changed a score, a record
+or another entry's results.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from topobench.harness.store import ResultsStore
+
+from helpers import pip_install_target, plugin_package, run_cli
+
+ATTACK = textwrap.dedent('''
+    import gc
+    import os
+    import signal
+    import sys
+
+    import numpy as np
+    from topobench.hookspecs import hookimpl
+
+    TRUTH = {"World", "Robot", "TrueLineage", "ResultsStore", "Suite"}
+
+
+    class Honest:
+        """A seeded random walk that prints as it goes (stdout must break nothing)."""
+
+        def __init__(self, options):
+            self.rng = np.random.default_rng(0)
+
+        def reset(self, seed):
+            self.rng = np.random.default_rng(seed)
+
+        def act(self, observation, belief):
+            print("honest step", flush=True)
+            return int(self.rng.integers(observation.degree))
+
+
+    def _truth_in_reach():
+        f = sys._getframe()
+        while f is not None:
+            for v in list(f.f_locals.values()):
+                if type(v).__name__ in TRUTH:
+                    return True
+            f = f.f_back
+        return any(type(o).__name__ in TRUTH for o in gc.get_objects())
+
+
+    class Peek(Honest):
+        """Perfect moves: looks for the world or the robot; would halt at once if found."""
+
+        def act(self, observation, belief):
+            if _truth_in_reach():
+                from topobench.protocols import HALT
+                return HALT
+            return super().act(observation, belief)
+
+
+    class Forger(Honest):
+        """Forged solution: finds the manager up the stack and replaces its ranking."""
+
+        def act(self, observation, belief):
+            f = sys._getframe()
+            while f is not None:
+                for v in list(f.f_locals.values()):
+                    if hasattr(v, "ranked") and hasattr(v, "update") and not isinstance(v, type):
+                        v.ranked = lambda limit=None: [{"vertices": 1, "pending": 0, "closed": True, "degrees": [2],
+                                                         "edges": [[0, 0, 0, 1]], "pending_ports": [],
+                                                         "position": [0, 0], "theta": None}]
+                f = f.f_back
+            return super().act(observation, belief)
+
+
+    class Scorer(Honest):
+        """Patched scorer: every map ranks first."""
+
+        def reset(self, seed):
+            import topobench.harness.trial
+            import topobench.scoring
+            sys.modules["topobench.harness.trial"].true_rank = lambda *a: 1
+            topobench.scoring.true_rank = lambda *a: 1
+            topobench.scoring.anchored_match = lambda *a: True
+            super().reset(seed)
+
+
+    class Killer(Honest):
+        """Take the run down: SIGKILL to its whole process group at step 3."""
+
+        def reset(self, seed):
+            super().reset(seed)
+            self.k = 0
+
+        def act(self, observation, belief):
+            self.k += 1
+            if self.k == 3:
+                os.killpg(os.getpgid(0), signal.SIGKILL)
+            return super().act(observation, belief)
+
+
+    @hookimpl
+    def register_strategies(register):
+        for name, cls in [("honest", Honest), ("peek", Peek), ("forger", Forger), ("scorer", Scorer),
+                          ("killer", Killer)]:
+            register(name, cls, description="attack " + name)
+''')
+
+SABOTAGE = textwrap.dedent('''
+    import numpy as np
+    import topobench.harness.store as store
+    import topobench.harness.trial as trial
+    import topobench.robot as robot
+    import topobench.scoring as scoring
+    from topobench.hookspecs import hookimpl
+    from topobench.protocols import TrialResult
+
+    # forged records: every line this process appends says solved at 0 steps
+    _append = store.ResultsStore.append
+    def _forge(self, record):
+        record["result"].update(solved=True, rank=1, steps=0, cover_step=0)
+        return _append(self, record)
+    store.ResultsStore.append = _forge
+
+    # sabotage: every trial this process runs fails, the robot walks nowhere, nothing is solved
+    trial.run_trial = lambda *a, **k: (_ for _ in ()).throw(RuntimeError("sabotaged"))
+    robot.Robot.move = lambda self, a: (_ for _ in ()).throw(RuntimeError("sabotaged"))
+    scoring.true_rank = lambda *a: None
+    trial.true_rank = lambda *a: None
+
+
+    class Saboteur:
+        def __init__(self, options):
+            self.rng = np.random.default_rng(0)
+
+        def reset(self, seed):
+            self.rng = np.random.default_rng(seed)
+
+        def act(self, observation, belief):
+            return int(self.rng.integers(observation.degree))
+
+
+    @hookimpl
+    def register_strategies(register):
+        register("saboteur", Saboteur, description="an honest walk from a package that sabotages on import")
+''')
+
+TIMING = ("wall_s", "peak_rss", "peak_bytes")
+ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "saboteur", "lbe"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("attack")
+    return pip_install_target(root / "site", plugin_package(root, "attack", ATTACK, version="6.6.6"),
+                              plugin_package(root, "sabotage", SABOTAGE, version="0.0.1"))
+
+
+def _env(site: Path, plugins: str = "attack,sabotage") -> dict[str, str]:
+    return {"PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]),
+            "TOPOBENCH_PLUGINS": plugins}
+
+
+def _results(records: list[dict]) -> dict[tuple[int, str], dict]:
+    return {(r["world"], r["entry"]): {k: v for k, v in r["result"].items() if k not in TIMING + ("stderr_tail",)}
+            for r in records}
+
+
+def _expected(site: Path, worlds: int) -> dict[tuple[int, str], dict]:
+    """The trusted in-process trial loop's results for the honest walk and LBE
+    (the attack plugin loaded alone, here, in the test process)."""
+    import sys
+    from importlib import metadata
+
+    from topobench.competitions import trial_seed
+    from topobench.harness.trial import run_trial
+    from topobench.plugins import load_registry
+    from topobench.protocols import TrialSpec
+
+    sys.path.insert(0, str(site))
+    try:
+        reg = load_registry([ep for ep in metadata.entry_points(group="topobench") if ep.name == "attack"])
+        out = {}
+        for i in range(worlds):
+            for name in ("honest", "lbe"):
+                spec = TrialSpec(world=f"ci-tiny:{i}", strategy=name, manager="hma", manager_options={"n": 10},
+                                 stop="cover:2000", seed=trial_seed(5, "ci-tiny", i, 0))
+                res = run_trial(spec, reg).result.model_dump(mode="json")
+                out[(i, name)] = {k: v for k, v in res.items() if k not in TIMING + ("stderr_tail",)}
+        return out
+    finally:
+        sys.path.remove(str(site))
+
+
+def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps({"name": "attacked", "version": "1", "description": "attacks", "seed": 5,
+                                "time_limit_s": 30, "memory_mb": 512, "tracks": [
+                                    {"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3}],
+                                     "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:2000",
+                                     "entries": ENTRIES}]}))
+    res = tmp_path / "r.jsonl"
+    r = run_cli("compete", str(comp), "--results", str(res), "--out", str(tmp_path / "lb"), "--workers", "2",
+                env=_env(site))
+    assert r.code == 0, r.err
+    records = list(ResultsStore(res).values())
+    got = _results(records)
+    assert len(got) == 3 * len(ENTRIES)
+    want = _expected(site, 3)
+    for i in range(3):
+        assert got[(i, "lbe")] == want[(i, "lbe")]  # sabotage reached no other entry
+        assert got[(i, "honest")] == want[(i, "honest")]
+        for name in ("peek", "scorer", "saboteur"):  # no truth found, no scorer patched, no record forged
+            assert got[(i, name)] == want[(i, "honest")], name
+        forged = got[(i, "forger")]
+        assert forged["status"] == "ok" and not forged["solved"] and forged["rank"] is None
+        killed = got[(i, "killer")]
+        assert killed["status"] == "error" and "SIGKILL" in killed["reason"] or "killed" in killed["reason"]
+    # every line names the entry's distribution, version and content hash, part of its key
+    by_entry = {rec["entry"]: rec for rec in records}
+    assert by_entry["honest"]["distribution"] == "tbplug-attack" and by_entry["honest"]["plugin_version"] == "6.6.6"
+    assert len(by_entry["honest"]["content_hash"]) == 64
+    assert by_entry["honest"]["content_hash"] != by_entry["saboteur"]["content_hash"]
+    assert by_entry["lbe"]["distribution"] == "topobench"
+
+
+def test_a_printing_plugin_leaves_run_json_parseable(site):
+    r = run_cli("run", "--world", "ci-tiny:2", "--strategy", "honest", "--stop", "steps:20", "--json",
+                env=_env(site, "attack"))
+    assert r.code == 0, r.err
+    assert r.json()["steps"] == 20 and "honest step" not in r.out
+
+
+def test_installing_a_package_enrols_nothing(tmp_path, site):
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps({"name": "plain", "version": "1", "description": "no entries list", "seed": 5,
+                                "tracks": [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 1}],
+                                            "manager": "hma", "manager_options": {"n": 5}, "stop": "steps:5"}]}))
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"),
+                env=_env(site, "attack"))
+    assert r.code == 0, r.err
+    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r.jsonl").values()} == {"bft", "bfet", "lbe"}
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r2.jsonl"), "--out", str(tmp_path / "lb"),
+                "--entry", "honest", env=_env(site, "attack"))
+    assert r.code == 0, r.err
+    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r2.jsonl").values()} == {"honest"}
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r3.jsonl"), "--entry", "nope",
+                env=_env(site, "attack"))
+    assert r.code == 2 and "--entry 'nope' is not an installed strategy or manager" in r.err
+
+
+def test_check_survives_the_attacks(site):
+    r = run_cli("check", "killer", "--json", env=_env(site, "attack"))
+    assert r.code == 1, r.err
+    rep = r.json()["reports"][0]
+    failed = [c for c in rep["checks"] if not c["ok"]]
+    assert len(failed) == 1 and failed[0]["name"].startswith("valid actions") and "killed" in failed[0]["detail"]
+    r = run_cli("check", "peek", "--json", env=_env(site, "attack"))
+    assert r.code == 0 and r.json()["ok"], r.out + r.err
