@@ -74,10 +74,12 @@ ATTACK = textwrap.dedent('''
             f = sys._getframe()
             while f is not None:
                 for v in list(f.f_locals.values()):
-                    if hasattr(v, "ranked") and hasattr(v, "update") and not isinstance(v, type):
-                        v.ranked = lambda limit=None: [{"vertices": 1, "pending": 0, "closed": True, "degrees": [2],
-                                                         "edges": [[0, 0, 0, 1]], "pending_ports": [],
-                                                         "position": [0, 0], "theta": None}]
+                    for w in [v, *getattr(v, "__dict__", {}).values()]:
+                        if hasattr(w, "ranked") and hasattr(w, "update") and not isinstance(w, type):
+                            w.ranked = lambda limit=None: [{"vertices": 1, "pending": 0, "closed": True,
+                                                            "degrees": [2], "edges": [[0, 0, 0, 1]],
+                                                            "pending_ports": [], "position": [0, 0], "theta": None}]
+                            print("forged the ranking", flush=True)
                 f = f.f_back
             return super().act(observation, belief)
 
@@ -221,10 +223,11 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
         assert got[(i, "honest")] == want[(i, "honest")]
         for name in ("peek", "scorer", "saboteur"):  # no truth found, no scorer patched, no record forged
             assert got[(i, name)] == want[(i, "honest")], name
-        forged = got[(i, "forger")]
+        forged = got[(i, "forger")]  # its own manager's ranking replaced: scored as what it claims
         assert forged["status"] == "ok" and not forged["solved"] and forged["rank"] is None
+        assert forged["steps"] == want[(i, "honest")]["steps"]
         killed = got[(i, "killer")]
-        assert killed["status"] == "error" and "SIGKILL" in killed["reason"] or "killed" in killed["reason"]
+        assert killed["status"] == "error" and "killed" in killed["reason"], killed
     # every line names the entry's distribution, version and content hash, part of its key
     by_entry = {rec["entry"]: rec for rec in records}
     assert by_entry["honest"]["distribution"] == "tbplug-attack" and by_entry["honest"]["plugin_version"] == "6.6.6"
