@@ -15,7 +15,6 @@ import pytest
 
 from topobench import hookspecs
 from topobench.belief import Belief
-from topobench.check import check_strategy
 from topobench.harness.trial import run_trial
 from topobench.plugins import Entry, load_registry
 from topobench.protocols import TrialSpec
@@ -185,64 +184,74 @@ def test_new_plugin_package_installs_and_passes_its_tests(tmp_path):
 
 # --- check -----------------------------------------------------------------------
 
-class _Base:
-    def __init__(self, options):
-        self.rng = None
-
-    def reset(self, seed):
-        import numpy as np
-
-        self.rng = np.random.default_rng(seed)
+CHECKME = textwrap.dedent('''
+    import numba
+    import numpy as np
+    from topobench.hookspecs import hookimpl
 
 
-class Nondeterministic(_Base):
-    def act(self, observation, belief):
-        import random
+    class _Base:
+        def __init__(self, options):
+            self.rng = None
 
-        return random.randrange(observation.degree)
-
-
-class Invalid(_Base):
-    def act(self, observation, belief):
-        return observation.degree
+        def reset(self, seed):
+            self.rng = np.random.default_rng(seed)
 
 
-class Raising(_Base):
-    def act(self, observation, belief):
-        if observation.degree == 3:
-            raise ValueError("cannot handle degree 3")
-        return 0
+    class Nondeterministic(_Base):
+        def act(self, observation, belief):
+            import random
+
+            return random.randrange(observation.degree)
 
 
-class Hanging(_Base):
-    def act(self, observation, belief):
-        import time
-
-        time.sleep(60)
+    class Invalid(_Base):
+        def act(self, observation, belief):
+            return observation.degree
 
 
-def _entry(cls):
-    return Entry("strategy", cls.__name__.lower(), cls, NoOptions, "", "test", "0")
+    class Raising(_Base):
+        def act(self, observation, belief):
+            if observation.degree == 3:
+                raise ValueError("cannot handle degree 3")
+            return 0
 
 
-@pytest.mark.parametrize("cls, check, words", [
-    (Nondeterministic, "same seed", "differ from step"),
-    (Invalid, "valid actions", "invalid action"),
-    (Raising, "valid actions", "cannot handle degree 3"),
-])
-def test_check_fails_broken_strategies_with_the_reason(cls, check, words):
-    rep = check_strategy(_entry(cls))
-    assert not rep.ok
-    failed = [c for c in rep.checks if not c.ok]
-    assert len(failed) == 1 and failed[0].name.startswith(check) and words in failed[0].detail
+    @numba.njit
+    def _spin(n):
+        x = 0
+        while n > 0:
+            x += 1
+        return x
 
 
-def test_check_reports_a_hang(monkeypatch):
-    import topobench.check as chk
+    class Spinner(_Base):
+        """Hangs in compiled code, where no Python signal handler ever runs."""
 
-    monkeypatch.setattr(chk, "STEP_TIMEOUT", 0.2)
-    rep = check_strategy(_entry(Hanging))
-    assert not rep.ok and "hangs" in [c for c in rep.checks if not c.ok][0].detail
+        def act(self, observation, belief):
+            return _spin(1)
+
+
+    @hookimpl
+    def register_strategies(register):
+        for cls in (Nondeterministic, Invalid, Raising, Spinner):
+            register(cls.__name__.lower(), cls)
+''')
+
+
+def test_check_fails_broken_strategies_with_the_reason(tmp_path):
+    """Real installed strategies, checked refereed and sandboxed: each fails the one
+    check it breaks, with the reason; a numba spin loop is killed as a hang."""
+    site = pip_install_target(tmp_path / "site", plugin_package(tmp_path, "checkme", CHECKME))
+    r = run_cli("check", "checkme", "--json", env=_env(site, "checkme"))
+    assert r.code == 1, r.err
+    reports = {rep["entry"]: rep for rep in r.json()["reports"]}
+    expect = {"nondeterministic": ("same seed", "differ from step"), "invalid": ("valid actions", "invalid action"),
+              "raising": ("valid actions", "cannot handle degree 3"), "spinner": ("valid actions", "hangs at step 0")}
+    assert set(reports) == set(expect)
+    for name, (check, words) in expect.items():
+        failed = [c for c in reports[name]["checks"] if not c["ok"]]
+        assert len(failed) == 1 and failed[0]["name"].startswith(check) and words in failed[0]["detail"], name
 
 
 @pytest.mark.parametrize("name", ["bft", "bfet", "lbe", "full", "dst", "hma"])
