@@ -38,14 +38,18 @@ def _registry() -> Any:
     return reg
 
 
-def _catalog(validate: list[tuple[str, str, dict[str, Any]]] = [], sandbox: str = "auto",  # noqa: B006
+def _catalog(validate: list[tuple[str, str, dict[str, Any]]] = [], sandbox: str | None = None,  # noqa: B006
              plugins: bool = True) -> Any:
     """The installed entries as data, from the contestant's discovery (no plugin code
-    runs in this process); plugins that failed to load are reported once each."""
+    runs in this process); plugins that failed to load are reported once each.
+    ``sandbox`` None: ``TOPOBENCH_SANDBOX``, else auto."""
+    import os
+
     from .harness.catalog import discover
     from .plugins import restrict_to_builtins
 
     restrict_to_builtins()
+    sandbox = sandbox or os.environ.get("TOPOBENCH_SANDBOX", "auto")
     cat = discover(validate, sandbox, plugins=plugins)
     for name, reason in cat.failures:
         err.print(f"topobench: warning: plugin {name!r} not loaded: {reason}", markup=False, highlight=False)
