@@ -137,11 +137,55 @@ def test_describe_names_the_mode_and_budget_method(tmp_path: Path, mode: str) ->
         assert run.box.wait(20) == 0
         info = run.box.describe()
     assert info["mode"] == mode and info["memory_mb"] == 600 and info["max_procs"] == 64
-    assert info["budget"] == "rlimits+watcher"
+    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if sandbox._cgroup_parent()[0] else "rlimits+watcher")
     if mode == "bwrap":
         assert info["tool"].startswith("bubblewrap ") and info["uid"] != 0 and info["host_uid"] != 0
     else:
         assert info["isolation"].startswith("weaker: ") and "same uid" in info["isolation"]
+
+
+@pytest.mark.parametrize("mode,tasks", [("bwrap", 18), ("process", 16)])
+def test_a_delegated_cgroup_v2_gets_the_budget(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mode: str,
+                                               tasks: int) -> None:
+    """A plain folder stands in for a delegated cgroup v2 (these machines have
+    none): this checks what the sandbox writes there and how it reads the
+    kernel's verdict, not the kernel's enforcement.  In bwrap the pids budget
+    also covers bwrap itself and its reaper (2 tasks)."""
+    require(mode)
+    fake = tmp_path / "cgroup"
+    fake.mkdir()
+    (fake / "cgroup.subtree_control").write_text("cpu memory pids\n")
+    monkeypatch.setenv(sandbox.CGROUP_ENV, str(fake))
+    with Run(tmp_path, mode, "import time; time.sleep(30)", memory_mb=300, max_procs=16) as run:
+        (child,) = fake.glob("topobench-sandbox-*")
+        assert (child / "memory.max").read_text() == f"{300 * MB}\n"
+        assert (child / "pids.max").read_text() == f"{tasks}\n"
+        moved = int((child / "cgroup.procs").read_text())
+        assert moved in pids_with(run.token)  # the last process moved in is the sandbox's
+        info = run.box.describe()
+        assert info["budget"] == "cgroup-v2+rlimits+watcher" and info["cgroup"] == str(child)
+        assert run.box.over_budget() is None
+        (child / "memory.events").write_text("low 0\nhigh 0\nmax 4\noom 1\noom_kill 1\n")
+        eventually(run.box.over_budget)
+        assert run.box.over_budget() == ("memory budget exceeded: the cgroup reached memory.max = 300 MB "
+                                         "(kernel OOM kill)")
+        assert run.box.wait(10) is not None
+    assert pids_with(run.token) == []
+    assert (child / "cgroup.kill").read_text() == "1\n"
+
+
+def test_without_memory_and_pids_controllers_the_cgroup_is_not_used(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = tmp_path / "cgroup"
+    fake.mkdir()
+    (fake / "cgroup.subtree_control").write_text("cpu io\n")
+    monkeypatch.setenv(sandbox.CGROUP_ENV, str(fake))
+    with Run(tmp_path, "process", "pass") as run:
+        assert run.box.wait(20) == 0
+        info = run.box.describe()
+    assert info["budget"] == "rlimits+watcher"
+    assert info["budget_note"] == f"cgroup v2 at {fake} does not hand out the memory and pids controllers"
+    assert list(fake.iterdir()) == [fake / "cgroup.subtree_control"]
 
 
 # -- no survivor ------------------------------------------------------------------------------

@@ -57,6 +57,7 @@ allocation may briefly overshoot by what one process can touch in that time
 from __future__ import annotations
 
 import ast
+import errno
 import functools
 import json
 import os
@@ -421,6 +422,137 @@ def _chown_tree(path: Path, uid: int | None) -> None:
             os.chown(os.path.join(dirpath, name), uid, uid, follow_symlinks=False)
 
 
+# -- cgroup v2 --------------------------------------------------------------------------------
+
+#: a cgroup v2 folder delegated to topobench (used instead of the launcher's own cgroup)
+CGROUP_ENV = "TOPOBENCH_CGROUP"
+
+
+def _cgroup2_mount() -> Path | None:
+    try:
+        with open("/proc/self/mountinfo") as f:
+            for line in f:
+                left, _, right = line.partition(" - ")
+                if right.split(" ", 1)[0] == "cgroup2":
+                    return Path(left.split()[4])
+    except OSError:
+        pass
+    return None
+
+
+def _cgroup_parent() -> tuple[Path | None, str]:
+    """The cgroup v2 folder under which each sandbox gets a child with the
+    ``memory`` and ``pids`` controllers, or None and why not.
+
+    ``$TOPOBENCH_CGROUP`` names a delegated folder; otherwise the launcher's own
+    cgroup is tried, which works only where it may have children with those
+    controllers (the v2 rule: no processes in a cgroup that hands out
+    controllers, so in practice the root of a container's cgroup namespace)."""
+    explicit = os.environ.get(CGROUP_ENV)
+    if explicit:
+        folder = Path(explicit)
+    else:
+        mount = _cgroup2_mount()
+        if mount is None:
+            return None, "no cgroup v2 mounted"
+        try:
+            own = next(line.split(":", 2)[2].strip() for line in open("/proc/self/cgroup") if line.startswith("0::"))
+        except (OSError, StopIteration):
+            return None, "no cgroup v2 membership"
+        folder = mount / own.lstrip("/")
+    try:
+        enabled = set((folder / "cgroup.subtree_control").read_text().split())
+    except OSError:
+        return None, f"cgroup v2 folder {folder} is unreadable"
+    if not {"memory", "pids"} <= enabled:
+        return None, f"cgroup v2 at {folder} does not hand out the memory and pids controllers"
+    if not os.access(folder, os.W_OK):
+        return None, f"cgroup v2 at {folder} is not writable"
+    return folder, ""
+
+
+class _Cgroup:
+    """One sandbox's cgroup v2: ``memory.max`` (no swap) and ``pids.max`` are the
+    budget the kernel enforces on all its processes; ``cgroup.kill`` ends them."""
+
+    def __init__(self, parent: Path, spec: SandboxSpec, tasks: int) -> None:
+        self.path = parent / f"topobench-sandbox-{uuid.uuid4().hex[:16]}"
+        self.path.mkdir()
+        try:
+            self._write("memory.max", spec.memory_bytes)
+            self._write("pids.max", tasks)
+            if (self.path / "memory.swap.max").exists():
+                self._write("memory.swap.max", 0)
+        except OSError:
+            self.remove()
+            raise
+
+    def _write(self, name: str, value: object) -> None:
+        with open(self.path / name, "w") as f:
+            f.write(f"{value}\n")
+
+    def _counts(self, name: str) -> dict[str, int]:
+        try:
+            with open(self.path / name) as f:
+                return {k: int(v) for k, v in (line.split() for line in f if line.strip())}
+        except (OSError, ValueError):
+            return {}
+
+    def add(self, pids: Iterable[int]) -> None:
+        for pid in pids:
+            self._write("cgroup.procs", pid)
+
+    def pids(self) -> list[int]:
+        try:
+            with open(self.path / "cgroup.procs") as f:
+                return [int(x) for x in f.read().split()]
+        except (OSError, ValueError):
+            return []
+
+    def over_budget(self, spec: SandboxSpec) -> str | None:
+        """The kernel's verdict: an OOM kill at ``memory.max`` or a fork refused at ``pids.max``."""
+        if self._counts("memory.events").get("oom_kill", 0) > 0:
+            return f"memory budget exceeded: the cgroup reached memory.max = {spec.memory_mb} MB (kernel OOM kill)"
+        if self._counts("pids.events").get("max", 0) > 0:
+            return f"process budget exhausted: the cgroup refused a fork at pids.max = {spec.max_procs} tasks"
+        return None
+
+    def kill(self) -> None:
+        try:
+            self._write("cgroup.kill", 1)  # Linux >= 5.14: every process, atomically
+        except OSError:
+            pass
+        for pid in self.pids():
+            _kill(pid)
+
+    def remove(self) -> None:
+        deadline = time.monotonic() + 5.0
+        while True:
+            try:
+                self.path.rmdir()
+                return
+            except OSError as exc:
+                if exc.errno != errno.EBUSY or time.monotonic() > deadline:
+                    return  # gone already, or not ours to remove
+                time.sleep(0.005)  # its last processes are still exiting
+
+
+def _make_cgroup(spec: SandboxSpec, tasks: int) -> tuple[_Cgroup | None, str]:
+    parent, why = _cgroup_parent()
+    if parent is None:
+        return None, why
+    try:
+        return _Cgroup(parent, spec, tasks), ""
+    except OSError as exc:
+        return None, f"cannot create a cgroup under {parent}: {exc.strerror or exc}"
+
+
+def _budget_method(cgroup: _Cgroup | None, limits: list[str], why: str) -> dict[str, str]:
+    if cgroup is not None:
+        return {"budget": "cgroup-v2+rlimits+watcher" if limits else "cgroup-v2+watcher", "cgroup": str(cgroup.path)}
+    return {"budget": "rlimits+watcher" if limits else "watcher", "budget_note": why}
+
+
 # -- starting a sandbox -----------------------------------------------------------------------
 
 
@@ -578,29 +710,47 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
     mounts += _bind_back(hidden, _python_paths(argv[0]), scratch)
     mounts += ["--chdir", str(scratch)]
+    # with a cgroup the processes are bwrap (outer), its reaper and the sandbox's tasks; without
+    # one, nproc: started by root the fresh uid's count is the sandbox's alone, otherwise the
+    # count is per user namespace and includes bwrap's reaper (pid 1)
+    cgroup, why = _make_cgroup(spec, spec.max_procs + 2)
+    limits = _rlimit_argv(spec, nproc=None if cgroup else spec.max_procs if uid is not None else spec.max_procs + 1)
     info_r, info_w = os.pipe()
-    # nproc: started by root the fresh uid's count is the sandbox's; otherwise the count is
-    # per user namespace and includes bwrap's reaper (pid 1)
-    limits = _rlimit_argv(spec, nproc=spec.max_procs if uid is not None else spec.max_procs + 1)
-    command = [*_bwrap_argv(exe, spec.network, mounts), "--info-fd", str(info_w), "--", *_drop_argv(uid),
+    gate_r, gate_w = os.pipe() if cgroup else (-1, -1)  # the reaper waits there until it is in the cgroup
+    gate = ["--block-fd", str(gate_r)] if cgroup else []
+    command = [*_bwrap_argv(exe, spec.network, mounts), "--info-fd", str(info_w), *gate, "--", *_drop_argv(uid),
                *limits, *argv]
     try:
         popen = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
-                                 pass_fds=(*pass_fds, info_w), start_new_session=True)
+                                 pass_fds=(*pass_fds, info_w, *([gate_r] if cgroup else [])), start_new_session=True)
     except OSError as exc:
         os.close(info_r)
+        if cgroup:
+            os.close(gate_w)
+            cgroup.remove()
         raise InfrastructureError("sandbox", f"cannot start bwrap: {exc}") from exc
     finally:
         os.close(info_w)
+        if cgroup:
+            os.close(gate_r)
     info = b""
     with os.fdopen(info_r, "rb") as f:
         info = f.read()  # bwrap closes the fd after writing; the command never holds it
     try:
         init_pid = int(json.loads(info)["child-pid"])
-    except (ValueError, KeyError, TypeError):
+        if cgroup:
+            cgroup.add([popen.pid, *_descendants(init_pid)])
+    except (ValueError, KeyError, TypeError, OSError) as exc:
         popen.kill()
         popen.wait()
-        raise InfrastructureError("sandbox", "bwrap could not set up the sandbox (see the sandbox output)") from None
+        if cgroup:
+            os.close(gate_w)
+            cgroup.remove()
+        why = f": {exc}" if isinstance(exc, OSError) else " (see the sandbox output)"
+        raise InfrastructureError("sandbox", f"bwrap could not set up the sandbox{why}") from None
+    if cgroup:
+        os.write(gate_w, b"go")
+        os.close(gate_w)
     init = _stat(init_pid)
     top = None
     deadline = time.monotonic() + 10.0
@@ -609,10 +759,10 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
         top = _stat(kids[0]) if kids else None
         if top is None:
             time.sleep(0.0005)
-    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker,
-                    init=init, top=top, describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
-                                                  "host_uid": uid if uid is not None else os.getuid(),
-                                                  "budget": "rlimits+watcher" if limits else "watcher"})
+    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=init, top=top, cgroup=cgroup,
+                    describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
+                              "host_uid": uid if uid is not None else os.getuid(),
+                              **_budget_method(cgroup, limits, why)})
     box._start_watcher()
     return box
 
@@ -620,16 +770,29 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
 def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
                     scratch: Path, own_scratch: bool, marker: str) -> Sandboxed:
     prefix = _rlimit_argv(spec, nproc=None)
+    cgroup, why = _make_cgroup(spec, spec.max_procs)
     try:
         popen = subprocess.Popen([*prefix, *argv], env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
                                  pass_fds=pass_fds, cwd=scratch, start_new_session=True,
                                  preexec_fn=None if prefix else _preexec_rlimits(spec))
     except OSError as exc:
+        if cgroup:
+            cgroup.remove()
         raise InfrastructureError("sandbox", f"cannot start the contestant: {exc}") from exc
+    if cgroup:
+        # no gate here: the command is still exec'ing its interpreter, and whatever it forked
+        # meanwhile is found by the descendant walk and moved too
+        try:
+            cgroup.add(_descendants(popen.pid))
+        except OSError as exc:
+            popen.kill()
+            popen.wait()
+            cgroup.remove()
+            raise InfrastructureError("sandbox", f"cannot move the contestant into its cgroup: {exc}") from exc
     top = _stat(popen.pid)
-    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top,
+    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top, cgroup=cgroup,
                     describe={"tool": "process group (no namespace, same uid)", "uid": os.getuid(),
-                              "host_uid": os.getuid(), "budget": "rlimits+watcher" if prefix else "watcher"})
+                              "host_uid": os.getuid(), **_budget_method(cgroup, prefix, why)})
     box._start_watcher()
     return box
 
@@ -641,7 +804,7 @@ class Sandboxed:
     """A running sandbox: its processes, its budget watcher, and how to end it."""
 
     def __init__(self, spec: SandboxSpec, popen: subprocess.Popen[bytes], own_scratch: Path | None, marker: str, *,
-                 init: _Proc | None, top: _Proc | None, describe: dict[str, Any]) -> None:
+                 init: _Proc | None, top: _Proc | None, cgroup: _Cgroup | None, describe: dict[str, Any]) -> None:
         self.mode = spec.mode
         self.spec = spec
         self._popen = popen
@@ -649,9 +812,11 @@ class Sandboxed:
         self._marker = f"{MARKER_ENV}={marker}".encode()
         self._init = init  # bwrap: the namespace's pid 1 (its death ends every process inside)
         self._top = top  # the process running argv
+        self._cgroup = cgroup
         self.pid = top.pid if top is not None else (init.pid if init is not None else popen.pid)
         self._known: dict[int, _Proc] = {}
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the watcher's measurements
+        self._kill_lock = threading.RLock()  # one ending at a time; waiters see it finished
         self._reason: str | None = None
         self._memory = 0
         self._peak = 0
@@ -676,7 +841,8 @@ class Sandboxed:
             if not _alive(self._init):
                 return []
             return [p for pid in _descendants(self._init.pid) if (p := _stat(pid)) and p.state not in ("Z", "X")]
-        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) if _alive(p)]
+        in_cgroup = [p for pid in self._cgroup.pids() if (p := _stat(pid))] if self._cgroup else []
+        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) + in_cgroup if _alive(p)]
         found: dict[int, _Proc] = {}
         for root in roots:
             for pid in _descendants(root.pid):
@@ -741,8 +907,10 @@ class Sandboxed:
             tasks = self._sandbox_tasks(members)
             self._memory, self._tasks = total, tasks
             self._peak = max(self._peak, total)
-            reason = None
-            if total > self.spec.memory_bytes:
+            reason = self._cgroup.over_budget(self.spec) if self._cgroup else None
+            if reason is not None:
+                pass
+            elif total > self.spec.memory_bytes:
                 reason = (f"memory budget exceeded: {total / 2**20:.0f} MB in {len(members)} processes "
                           f"> {self.spec.memory_mb} MB")
             elif tasks >= self.spec.max_procs:
@@ -770,27 +938,45 @@ class Sandboxed:
         return rc
 
     def _end_of_command(self) -> None:
-        """The command exited: in process mode kill what it left behind (bwrap's
-        namespace already took its processes with it)."""
-        if self._init is None and not self._ended:
-            self._kill_process_members(keep=None)
-        self._finish()
+        """The command exited: return only once nothing of the sandbox is left
+        (a kill under way in the watcher finishes first).  In process mode kill
+        what the command left behind; in bwrap the namespace takes its processes
+        with it once its pid 1 has gone."""
+        with self._kill_lock:
+            if self._ended:
+                return
+            if self._init is None:
+                self._kill_process_members(keep=None)
+            else:
+                self._await_namespace_end()
+            self._finish()
+
+    def _await_namespace_end(self) -> None:
+        """The namespace's pid 1 is gone, or a zombie: the kernel has then reaped
+        every other process of the namespace (it waits for them before pid 1 exits)."""
+        assert self._init is not None
+        deadline = time.monotonic() + 10.0
+        while _alive(self._init) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if _alive(self._init):
+            raise InfrastructureError("sandbox", f"the sandbox's pid 1 ({self._init.pid}) survived SIGKILL")
 
     def kill(self) -> None:
         """Kill every process of the sandbox; returns once none is left."""
-        if self._init is not None:
-            _kill(self._init.pid)  # the kernel kills the rest of the namespace
-            _kill(self._popen.pid)
-            self._popen.wait()
-            deadline = time.monotonic() + 10.0
-            while _alive(self._init) and time.monotonic() < deadline:
-                time.sleep(0.001)
-            if _alive(self._init):
-                raise InfrastructureError("sandbox", f"the sandbox's pid 1 ({self._init.pid}) survived SIGKILL")
-        else:
-            self._kill_process_members(keep=None)
-            self._popen.wait()
-        self._finish()
+        with self._kill_lock:
+            if self._ended:
+                return
+            if self._cgroup is not None:
+                self._cgroup.kill()
+            if self._init is not None:
+                _kill(self._init.pid)  # the kernel kills the rest of the namespace
+                _kill(self._popen.pid)
+                self._popen.wait()
+                self._await_namespace_end()
+            else:
+                self._kill_process_members(keep=None)
+                self._popen.wait()
+            self._finish()
 
     def kill_others(self) -> None:
         """Kill every process of the sandbox except the one running ``argv``
@@ -857,6 +1043,9 @@ class Sandboxed:
                 return
             self._ended = True
         self._stop.set()
+        if self._cgroup is not None:
+            self._cgroup.kill()  # the command is over: nothing of the sandbox may remain
+            self._cgroup.remove()
         if self._own_scratch is not None:
             shutil.rmtree(self._own_scratch, ignore_errors=True)
 
