@@ -140,6 +140,7 @@ def test_describe_names_the_mode_and_budget_method(tmp_path: Path, mode: str) ->
     assert info["budget"] == ("cgroup-v2+rlimits+watcher" if sandbox._cgroup_parent()[0] else "rlimits+watcher")
     if mode == "bwrap":
         assert info["tool"].startswith("bubblewrap ") and info["uid"] != 0 and info["host_uid"] != 0
+        assert info["numba_cache"] == "primed"
     else:
         assert info["isolation"].startswith("weaker: ") and "same uid" in info["isolation"]
 

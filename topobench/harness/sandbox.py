@@ -20,17 +20,24 @@ code.  :func:`launch` starts it in one of two sandboxes and returns a
 * **Read-only filesystem** (``--ro-bind / /``) except the private ``scratch``
   folder (the working directory, also ``TMPDIR``); ``/tmp`` and ``/dev/shm``
   are fresh size-capped tmpfs mounts (the host's ``/tmp`` -- where other
-  contestants' scratch folders live -- is hidden; a Python installation or
-  plugin source under ``/tmp`` is bound back read-only, see :func:`launch`).
-* **Unprivileged uid**: 65534 inside a user namespace without capabilities,
-  nested user namespaces disabled.  Started by root, bwrap itself runs as uid
-  65534 too, so outside the namespace the contestant is ``nobody`` (it cannot
-  read root's private files); started by another user it is that user.
+  contestants' scratch folders live -- is hidden).
+* **Unprivileged uid** without capabilities.  Started by root, bwrap sets up
+  the namespaces and the command drops (``setpriv``) to a fresh uid of its own
+  from :data:`UID_RANGE` with ``no_new_privs``: it cannot read root's private
+  files, and the kernel's per-uid process count is that sandbox's alone.
+  Started by another user, bwrap runs unprivileged in a user namespace (uid
+  65534 there, nested user namespaces disabled) and outside it is that user,
+  so it can read what the user can read outside the hidden folders.
+* **Hidden folders**: ``/tmp`` and the launcher's home are fresh tmpfs mounts;
+  the Python installation, venv, user site-packages and editable sources the
+  command needs are bound back read-only (see :func:`_python_paths`).
 * **One memory and process budget** for all its processes: cgroup v2 where the
   launcher may create a child cgroup with the ``memory`` and ``pids``
-  controllers; otherwise (as on machines whose controllers are all on cgroup
-  v1) rlimits -- ``RLIMIT_NPROC`` counted by the kernel per user namespace, so
-  per sandbox, and ``RLIMIT_AS`` per process -- plus a watcher thread in the
+  controllers (``$TOPOBENCH_CGROUP`` names a delegated one); otherwise (as on
+  machines whose controllers are all on cgroup v1 -- cgroup v1 is not used)
+  rlimits -- ``RLIMIT_NPROC``, which the kernel counts per uid (the fresh one)
+  or per user namespace, so per sandbox, and ``RLIMIT_AS`` per process -- plus
+  a watcher thread in the
   launcher that sums the resident memory of every process in the namespace
   (and the bytes in its tmpfs mounts) and kills the whole sandbox when the sum
   exceeds the budget or the task count reaches it.  :meth:`Sandboxed.over_budget`
@@ -403,14 +410,27 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
     return cache
 
 
-def _seed_numba_cache(scratch: Path, uid: int | None, python: str) -> Path:
+_PRIME_FAILED: dict[str, str] = {}
+
+
+def _seed_numba_cache(scratch: Path, uid: int | None, python: str) -> tuple[Path, str]:
     """A writable copy of the primed cache inside the scratch folder (numba
-    refuses a read-only cache folder: "no locator available")."""
+    refuses a read-only cache folder: "no locator available"), and how it went.
+    If priming fails (say, ``python`` has no topobench) the folder starts empty
+    -- numba then compiles inside the sandbox, slowly but correctly -- and the
+    failure is not retried in this process."""
     target = scratch / ".numba-cache"
-    source = prime_numba_cache(python)
-    shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
+    note = _PRIME_FAILED.get(python)
+    if note is None:
+        try:
+            source = prime_numba_cache(python)
+            shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
+            note = "primed"
+        except (InfrastructureError, OSError) as exc:
+            note = _PRIME_FAILED[python] = f"empty: {exc}"
+    target.mkdir(exist_ok=True)
     _chown_tree(target, uid)
-    return target
+    return target, note
 
 
 def _chown_tree(path: Path, uid: int | None) -> None:
@@ -570,6 +590,8 @@ def _python_paths(python: str) -> list[str]:
     nothing of the installation is run outside the sandbox."""
     exe = Path(python)
     paths = {str(exe.parent.parent), str(exe.resolve().parent.parent)}
+    user_site = Path.home() / ".local" / "lib"
+    paths.update(str(site) for site in user_site.glob("python*/site-packages"))
     venv = exe.parent.parent
     if (venv / "pyvenv.cfg").exists():
         for site in venv.glob("lib/python*/site-packages"):
@@ -678,8 +700,10 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
             os.chown(scratch_dir, uid, uid)
         marker = uuid.uuid4().hex
         full_env = {**_THREAD_ENV, **env, "TMPDIR": str(scratch_dir), MARKER_ENV: marker}
+        extra: dict[str, str] = {}
         if spec.mode == "bwrap":
-            full_env["NUMBA_CACHE_DIR"] = str(_seed_numba_cache(scratch_dir, uid, argv[0]))
+            cache, extra["numba_cache"] = _seed_numba_cache(scratch_dir, uid, argv[0])
+            full_env["NUMBA_CACHE_DIR"] = str(cache)
             full_env["HOME"] = str(scratch_dir)
         out_fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
     except OSError as exc:
@@ -688,7 +712,7 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         raise InfrastructureError("sandbox", f"cannot prepare the sandbox: {exc}") from exc
     try:
         if spec.mode == "bwrap":
-            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker)
+            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker, extra)
         return _launch_process(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, marker)
     except BaseException:
         if own_scratch:
@@ -699,12 +723,13 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
 
 
 def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
-                  scratch: Path, own_scratch: bool, uid: int | None, marker: str) -> Sandboxed:
+                  scratch: Path, own_scratch: bool, uid: int | None, marker: str, extra: dict[str, str]) -> Sandboxed:
     exe = _bwrap_exe()
     if exe is None or _bwrap_problem() is not None:
         raise InfrastructureError("sandbox", f"sandbox 'bwrap' is not available: {_bwrap_problem()}")
     tmpfs_bytes = str(spec.memory_bytes)
-    hidden = ["/tmp"] + ([str(Path.home())] if uid is not None and str(Path.home()) != "/" else [])
+    home = str(Path.home().resolve())
+    hidden = ["/tmp"] + ([home] if home != "/" and not _under("/tmp", home) and not _under(home, "/tmp") else [])
     mounts: list[str] = [arg for tmp in ("/tmp", "/dev/shm")
                          for arg in ("--perms", "1777", "--size", tmpfs_bytes, "--tmpfs", tmp)]
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
@@ -762,7 +787,7 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=init, top=top, cgroup=cgroup,
                     describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
                               "host_uid": uid if uid is not None else os.getuid(),
-                              **_budget_method(cgroup, limits, why)})
+                              **_budget_method(cgroup, limits, why), **extra})
     box._start_watcher()
     return box
 
@@ -827,8 +852,10 @@ class Sandboxed:
         self._ended = False
         self._describe = {"mode": self.mode, **describe,
                           "memory_mb": spec.memory_mb, "max_procs": spec.max_procs, "network": spec.network,
-                          "isolation": ("pid, network, ipc, uts, user and mount namespaces; read-only filesystem"
-                                        if self.mode == "bwrap" else
+                          "isolation": (("pid, network, ipc, uts and mount namespaces, a fresh uid"
+                                         if describe.get("uid") != SANDBOX_UID else
+                                         "pid, network, ipc, uts, user and mount namespaces")
+                                        + "; read-only filesystem" if self.mode == "bwrap" else
                                         "weaker: a process group and rlimits only -- no namespace, same uid, "
                                         "sees the host's processes, network and filesystem")}
 
@@ -849,7 +876,7 @@ class Sandboxed:
                 if pid not in found and (p := _stat(pid)) and p.state not in ("Z", "X"):
                     found[pid] = p
         if full_scan and self._top is not None:
-            group = {self._top.pgrp, self._top.session}
+            group = {self._top.pgrp, self._top.session} - {os.getpgrp(), os.getsid(0)}  # never the launcher's
             for pid in _all_pids():
                 if pid in found or pid == os.getpid():
                     continue
