@@ -301,7 +301,7 @@ def test_one_child_of_300_mb_fits_a_600_mb_budget(tmp_path: Path, mode: str) -> 
 
 PROBE = """
 import json, os, socket, sys
-launcher, port, outside = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+launcher, port, outside, home = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
 seen = {"uid": os.getuid(), "euid": os.geteuid(), "pids": sorted(int(p) for p in os.listdir("/proc") if p.isdigit()),
         "interfaces": [name for _, name in socket.if_nameindex()]}
 def fails(action):
@@ -316,6 +316,8 @@ seen["connect"] = fails(lambda: socket.create_connection(("127.0.0.1", port), ti
 seen["write_cwd_parent"] = fails(lambda: open(os.path.join(os.path.dirname(os.getcwd()), "x"), "w"))
 seen["write_python"] = fails(lambda: open(os.path.join(os.path.dirname(sys.executable), "x"), "w"))
 seen["write_etc"] = fails(lambda: open("/etc/topobench-x", "w"))
+seen["write_home"] = fails(lambda: open(os.path.join(home, "topobench-x"), "w"))
+seen["home_listing"] = sorted(os.listdir(home)) if os.path.isdir(home) else None
 seen["host_tmp_visible"] = os.path.exists(outside)
 seen["write_tmp"] = fails(lambda: open("/tmp/x", "w").write("ok"))
 seen["write_scratch"] = fails(lambda: open("scratch-file", "w").write("ok"))
@@ -333,7 +335,7 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     outside.write_text("secret")
     try:
         with Run(tmp_path, "bwrap", PROBE, args=(str(os.getpid()), str(listener.getsockname()[1]),
-                                                str(outside))) as run:
+                                                str(outside), str(Path.home()))) as run:
             assert run.box.wait(30) == 0, run.text()
             seen = json.loads(run.text().strip().splitlines()[-1])
     finally:
@@ -343,7 +345,11 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     assert seen["cmdline"] and seen["mem"]  # the launcher cannot even be named
     assert seen["connect"] == "ConnectionRefusedError"  # 127.0.0.1 is the sandbox's own loopback
     assert seen["interfaces"] == ["lo"]
-    assert seen["write_cwd_parent"] and seen["write_python"] and seen["write_etc"]
+    assert seen["write_cwd_parent"] and seen["write_python"] and seen["write_etc"] and seen["write_home"]
+    if not str(Path.home()).startswith("/tmp"):  # the launcher's home is hidden but for what Python needs
+        needed = {Path(p).relative_to(Path.home()).parts[0] for p in sandbox._python_paths(sys.executable)
+                  if sandbox._under(p, str(Path.home()))}
+        assert seen["home_listing"] == sorted(needed)
     assert seen["host_tmp_visible"] is False
     assert seen["write_tmp"] is False and seen["write_scratch"] is False
     assert seen["cwd"] == str((tmp_path / "scratch").resolve())
@@ -381,6 +387,31 @@ def test_killing_its_process_group_kills_only_the_sandbox(tmp_path: Path, mode: 
     assert done.returncode == 0, done.stderr  # the launcher lived to report
     assert done.stdout.split()[:2] == ["sandbox", "ended"] and done.stdout.split()[2] != "None"
     assert pids_with(token) == []
+
+
+LAUNCHER = """
+import os, sys, time
+from topobench.harness import sandbox
+sandbox.launch([sys.executable, "-c", "import time; time.sleep(60)", sys.argv[2]], sandbox.SandboxSpec(sys.argv[1], 300),
+               env={}, output_path=sys.argv[3])
+print("launched", flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_sandbox_dies_with_its_launcher(tmp_path: Path, mode: str) -> None:
+    require(mode)
+    token = f"sbx-{uuid.uuid4().hex}"
+    launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, mode, token, str(tmp_path / "out")],
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert launcher.stdout is not None and launcher.stdout.readline() == "launched\n"
+        assert pids_with(token, programs_only=True)
+    finally:
+        launcher.kill()
+        launcher.wait()
+    eventually(lambda: pids_with(token) == [])
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -50,7 +50,8 @@ session and an environment marker), and :meth:`Sandboxed.kill` kills the group
 and every descendant it found.  There is no namespace: the contestant runs as
 the launcher's uid, sees every process, the network and the filesystem, and a
 double-forked daemon that leaves the session between two watcher polls and
-clears its environment can escape.
+clears its environment can escape; if the launcher itself is killed, only the
+command dies with it (``setpriv --pdeathsig``), not what it forked.
 
 What neither sandbox does: it shares the kernel (a kernel exploit escapes
 anything here); CPU time is not budgeted across processes (the referee's wall
@@ -686,6 +687,12 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     its editable sources live under ``/tmp`` they are bound back read-only.
     Raises :class:`InfrastructureError` (kind ``sandbox``) if the sandbox cannot
     be set up -- never the contestant's fault.
+
+    The sandbox dies with the *thread* that launched it (bwrap's
+    ``--die-with-parent``, ``setpriv --pdeathsig`` in process mode: the
+    kernel's parent-death signal follows the forking thread), so launch from a
+    thread that outlives it -- and a launcher killed by SIGKILL leaves nothing
+    running.
     """
     if not argv:
         raise OptionError("a sandbox needs a command to run")
@@ -734,6 +741,7 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
                          for arg in ("--perms", "1777", "--size", tmpfs_bytes, "--tmpfs", tmp)]
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
     mounts += _bind_back(hidden, _python_paths(argv[0]), scratch)
+    mounts += [arg for home in hidden[1:] for arg in ("--remount-ro", home)]  # no unbudgeted tmpfs to fill
     mounts += ["--chdir", str(scratch)]
     # with a cgroup the processes are bwrap (outer), its reaper and the sandbox's tasks; without
     # one, nproc: started by root the fresh uid's count is the sandbox's alone, otherwise the
@@ -795,6 +803,9 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
 def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
                     scratch: Path, own_scratch: bool, marker: str) -> Sandboxed:
     prefix = _rlimit_argv(spec, nproc=None)
+    tie = shutil.which("setpriv") if sys.platform.startswith("linux") else None
+    if tie:  # like bwrap's --die-with-parent: the command dies with the launching thread
+        prefix = [tie, "--pdeathsig=KILL", "--", *prefix]
     cgroup, why = _make_cgroup(spec, spec.max_procs)
     try:
         popen = subprocess.Popen([*prefix, *argv], env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
