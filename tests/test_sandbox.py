@@ -297,6 +297,24 @@ def test_one_child_of_300_mb_fits_a_600_mb_budget(tmp_path: Path, mode: str) -> 
         assert 300 * MB < run.box.peak_bytes() < 600 * MB
 
 
+def test_bwrap_counts_files_in_its_tmpfs_mounts(tmp_path: Path) -> None:
+    """Files in /tmp and /dev/shm are memory no process maps: they count too."""
+    require("bwrap")
+    code = """
+    import time
+    for folder in ("/tmp", "/dev/shm"):
+        with open(f"{folder}/fill", "wb") as f:
+            f.write(b"x" * (200 * 1024 * 1024))
+    print("filled", flush=True)
+    time.sleep(30)
+    """
+    run = Run(tmp_path, "bwrap", code, memory_mb=300)
+    assert run.box.wait(30) is not None
+    reason = run.box.over_budget()
+    assert reason is not None and reason.startswith("memory budget exceeded: ")
+    assert pids_with(run.token) == []
+
+
 # -- what a contestant sees -------------------------------------------------------------------
 
 PROBE = """
@@ -316,6 +334,7 @@ seen["connect"] = fails(lambda: socket.create_connection(("127.0.0.1", port), ti
 seen["write_cwd_parent"] = fails(lambda: open(os.path.join(os.path.dirname(os.getcwd()), "x"), "w"))
 seen["write_python"] = fails(lambda: open(os.path.join(os.path.dirname(sys.executable), "x"), "w"))
 seen["write_etc"] = fails(lambda: open("/etc/topobench-x", "w"))
+seen["shadow"] = fails(lambda: open("/etc/shadow").read(1)) if os.path.exists("/etc/shadow") else "absent"
 seen["write_home"] = fails(lambda: open(os.path.join(home, "topobench-x"), "w"))
 seen["home_listing"] = sorted(os.listdir(home)) if os.path.isdir(home) else None
 seen["host_tmp_visible"] = os.path.exists(outside)
@@ -341,6 +360,7 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     finally:
         listener.close()
     assert seen["uid"] != 0 and seen["euid"] != 0
+    assert seen["shadow"] in ("PermissionError", "absent")  # even when the launcher is root
     assert os.getpid() not in seen["pids"] and max(seen["pids"]) < 10  # only the sandbox's few processes
     assert seen["cmdline"] and seen["mem"]  # the launcher cannot even be named
     assert seen["connect"] == "ConnectionRefusedError"  # 127.0.0.1 is the sandbox's own loopback

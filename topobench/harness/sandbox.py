@@ -568,10 +568,11 @@ def _make_cgroup(spec: SandboxSpec, tasks: int) -> tuple[_Cgroup | None, str]:
         return None, f"cannot create a cgroup under {parent}: {exc.strerror or exc}"
 
 
-def _budget_method(cgroup: _Cgroup | None, limits: list[str], why: str) -> dict[str, str]:
+def _budget_method(cgroup: _Cgroup | None, rlimits: bool, why: str) -> dict[str, str]:
+    """How the budget is enforced, for :meth:`Sandboxed.describe` (and why not by a cgroup)."""
     if cgroup is not None:
-        return {"budget": "cgroup-v2+rlimits+watcher" if limits else "cgroup-v2+watcher", "cgroup": str(cgroup.path)}
-    return {"budget": "rlimits+watcher" if limits else "watcher", "budget_note": why}
+        return {"budget": "cgroup-v2+rlimits+watcher" if rlimits else "cgroup-v2+watcher", "cgroup": str(cgroup.path)}
+    return {"budget": "rlimits+watcher" if rlimits else "watcher", "budget_note": why}
 
 
 # -- starting a sandbox -----------------------------------------------------------------------
@@ -688,6 +689,9 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     Raises :class:`InfrastructureError` (kind ``sandbox``) if the sandbox cannot
     be set up -- never the contestant's fault.
 
+    Treat what the contestant leaves in ``scratch`` as hostile (a symlink may
+    point anywhere the launcher can read).
+
     The sandbox dies with the *thread* that launched it (bwrap's
     ``--die-with-parent``, ``setpriv --pdeathsig`` in process mode: the
     kernel's parent-death signal follows the forking thread), so launch from a
@@ -795,22 +799,22 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=init, top=top, cgroup=cgroup,
                     describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
                               "host_uid": uid if uid is not None else os.getuid(),
-                              **_budget_method(cgroup, limits, why), **extra})
+                              **_budget_method(cgroup, bool(limits), why), **extra})
     box._start_watcher()
     return box
 
 
 def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
                     scratch: Path, own_scratch: bool, marker: str) -> Sandboxed:
-    prefix = _rlimit_argv(spec, nproc=None)
+    limits = _rlimit_argv(spec, nproc=None)
     tie = shutil.which("setpriv") if sys.platform.startswith("linux") else None
-    if tie:  # like bwrap's --die-with-parent: the command dies with the launching thread
-        prefix = [tie, "--pdeathsig=KILL", "--", *prefix]
+    # like bwrap's --die-with-parent: the command dies with the launching thread
+    prefix = [tie, "--pdeathsig=KILL", "--", *limits] if tie else limits
     cgroup, why = _make_cgroup(spec, spec.max_procs)
     try:
         popen = subprocess.Popen([*prefix, *argv], env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
                                  pass_fds=pass_fds, cwd=scratch, start_new_session=True,
-                                 preexec_fn=None if prefix else _preexec_rlimits(spec))
+                                 preexec_fn=None if limits else _preexec_rlimits(spec))
     except OSError as exc:
         if cgroup:
             cgroup.remove()
@@ -828,7 +832,7 @@ def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pas
     top = _stat(popen.pid)
     box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top, cgroup=cgroup,
                     describe={"tool": "process group (no namespace, same uid)", "uid": os.getuid(),
-                              "host_uid": os.getuid(), **_budget_method(cgroup, prefix, why)})
+                              "host_uid": os.getuid(), **_budget_method(cgroup, True, why)})
     box._start_watcher()
     return box
 
@@ -1041,12 +1045,11 @@ class Sandboxed:
         found twice in a row.  True when only ``keep`` (if any) is left."""
         quiet = 0
         for _ in range(200):
-            if keep is None and self._top is not None:
-                for group in {self._top.pgrp}:
-                    try:
-                        os.killpg(group, signal.SIGKILL)
-                    except (ProcessLookupError, PermissionError):
-                        pass
+            if keep is None and self._top is not None and self._top.pgrp != os.getpgrp():
+                try:
+                    os.killpg(self._top.pgrp, signal.SIGKILL)  # its own group: it leads a new session
+                except (ProcessLookupError, PermissionError):
+                    pass
             others = [p for p in self._members(full_scan=True)
                       if keep is None or p.pid != keep.pid]
             for p in others:
