@@ -137,11 +137,56 @@ def test_describe_names_the_mode_and_budget_method(tmp_path: Path, mode: str) ->
         assert run.box.wait(20) == 0
         info = run.box.describe()
     assert info["mode"] == mode and info["memory_mb"] == 600 and info["max_procs"] == 64
-    assert info["budget"] == "rlimits+watcher"
+    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if sandbox._cgroup_parent()[0] else "rlimits+watcher")
     if mode == "bwrap":
         assert info["tool"].startswith("bubblewrap ") and info["uid"] != 0 and info["host_uid"] != 0
+        assert info["numba_cache"] == "primed"
     else:
         assert info["isolation"].startswith("weaker: ") and "same uid" in info["isolation"]
+
+
+@pytest.mark.parametrize("mode,tasks", [("bwrap", 18), ("process", 16)])
+def test_a_delegated_cgroup_v2_gets_the_budget(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, mode: str,
+                                               tasks: int) -> None:
+    """A plain folder stands in for a delegated cgroup v2 (these machines have
+    none): this checks what the sandbox writes there and how it reads the
+    kernel's verdict, not the kernel's enforcement.  In bwrap the pids budget
+    also covers bwrap itself and its reaper (2 tasks)."""
+    require(mode)
+    fake = tmp_path / "cgroup"
+    fake.mkdir()
+    (fake / "cgroup.subtree_control").write_text("cpu memory pids\n")
+    monkeypatch.setenv(sandbox.CGROUP_ENV, str(fake))
+    with Run(tmp_path, mode, "import time; time.sleep(30)", memory_mb=300, max_procs=16) as run:
+        (child,) = fake.glob("topobench-sandbox-*")
+        assert (child / "memory.max").read_text() == f"{300 * MB}\n"
+        assert (child / "pids.max").read_text() == f"{tasks}\n"
+        moved = int((child / "cgroup.procs").read_text())
+        assert moved in pids_with(run.token)  # the last process moved in is the sandbox's
+        info = run.box.describe()
+        assert info["budget"] == "cgroup-v2+rlimits+watcher" and info["cgroup"] == str(child)
+        assert run.box.over_budget() is None
+        (child / "memory.events").write_text("low 0\nhigh 0\nmax 4\noom 1\noom_kill 1\n")
+        eventually(run.box.over_budget)
+        assert run.box.over_budget() == ("memory budget exceeded: the cgroup reached memory.max = 300 MB "
+                                         "(kernel OOM kill)")
+        assert run.box.wait(10) is not None
+    assert pids_with(run.token) == []
+    assert (child / "cgroup.kill").read_text() == "1\n"
+
+
+def test_without_memory_and_pids_controllers_the_cgroup_is_not_used(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = tmp_path / "cgroup"
+    fake.mkdir()
+    (fake / "cgroup.subtree_control").write_text("cpu io\n")
+    monkeypatch.setenv(sandbox.CGROUP_ENV, str(fake))
+    with Run(tmp_path, "process", "pass") as run:
+        assert run.box.wait(20) == 0
+        info = run.box.describe()
+    assert info["budget"] == "rlimits+watcher"
+    assert info["budget_note"] == f"cgroup v2 at {fake} does not hand out the memory and pids controllers"
+    assert list(fake.iterdir()) == [fake / "cgroup.subtree_control"]
 
 
 # -- no survivor ------------------------------------------------------------------------------
@@ -252,11 +297,29 @@ def test_one_child_of_300_mb_fits_a_600_mb_budget(tmp_path: Path, mode: str) -> 
         assert 300 * MB < run.box.peak_bytes() < 600 * MB
 
 
+def test_bwrap_counts_files_in_its_tmpfs_mounts(tmp_path: Path) -> None:
+    """Files in /tmp and /dev/shm are memory no process maps: they count too."""
+    require("bwrap")
+    code = """
+    import time
+    for folder in ("/tmp", "/dev/shm"):
+        with open(f"{folder}/fill", "wb") as f:
+            f.write(b"x" * (200 * 1024 * 1024))
+    print("filled", flush=True)
+    time.sleep(30)
+    """
+    run = Run(tmp_path, "bwrap", code, memory_mb=300)
+    assert run.box.wait(30) is not None
+    reason = run.box.over_budget()
+    assert reason is not None and reason.startswith("memory budget exceeded: ")
+    assert pids_with(run.token) == []
+
+
 # -- what a contestant sees -------------------------------------------------------------------
 
 PROBE = """
 import json, os, socket, sys
-launcher, port, outside = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+launcher, port, outside, home = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
 seen = {"uid": os.getuid(), "euid": os.geteuid(), "pids": sorted(int(p) for p in os.listdir("/proc") if p.isdigit()),
         "interfaces": [name for _, name in socket.if_nameindex()]}
 def fails(action):
@@ -271,6 +334,9 @@ seen["connect"] = fails(lambda: socket.create_connection(("127.0.0.1", port), ti
 seen["write_cwd_parent"] = fails(lambda: open(os.path.join(os.path.dirname(os.getcwd()), "x"), "w"))
 seen["write_python"] = fails(lambda: open(os.path.join(os.path.dirname(sys.executable), "x"), "w"))
 seen["write_etc"] = fails(lambda: open("/etc/topobench-x", "w"))
+seen["shadow"] = fails(lambda: open("/etc/shadow").read(1)) if os.path.exists("/etc/shadow") else "absent"
+seen["write_home"] = fails(lambda: open(os.path.join(home, "topobench-x"), "w"))
+seen["home_listing"] = sorted(os.listdir(home)) if os.path.isdir(home) else None
 seen["host_tmp_visible"] = os.path.exists(outside)
 seen["write_tmp"] = fails(lambda: open("/tmp/x", "w").write("ok"))
 seen["write_scratch"] = fails(lambda: open("scratch-file", "w").write("ok"))
@@ -288,17 +354,22 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     outside.write_text("secret")
     try:
         with Run(tmp_path, "bwrap", PROBE, args=(str(os.getpid()), str(listener.getsockname()[1]),
-                                                str(outside))) as run:
+                                                str(outside), str(Path.home()))) as run:
             assert run.box.wait(30) == 0, run.text()
             seen = json.loads(run.text().strip().splitlines()[-1])
     finally:
         listener.close()
     assert seen["uid"] != 0 and seen["euid"] != 0
+    assert seen["shadow"] in ("PermissionError", "absent")  # even when the launcher is root
     assert os.getpid() not in seen["pids"] and max(seen["pids"]) < 10  # only the sandbox's few processes
     assert seen["cmdline"] and seen["mem"]  # the launcher cannot even be named
     assert seen["connect"] == "ConnectionRefusedError"  # 127.0.0.1 is the sandbox's own loopback
     assert seen["interfaces"] == ["lo"]
-    assert seen["write_cwd_parent"] and seen["write_python"] and seen["write_etc"]
+    assert seen["write_cwd_parent"] and seen["write_python"] and seen["write_etc"] and seen["write_home"]
+    if not str(Path.home()).startswith("/tmp"):  # the launcher's home is hidden but for what Python needs
+        needed = {Path(p).relative_to(Path.home()).parts[0] for p in sandbox._python_paths(sys.executable)
+                  if sandbox._under(p, str(Path.home()))}
+        assert seen["home_listing"] == sorted(needed)
     assert seen["host_tmp_visible"] is False
     assert seen["write_tmp"] is False and seen["write_scratch"] is False
     assert seen["cwd"] == str((tmp_path / "scratch").resolve())
@@ -336,6 +407,31 @@ def test_killing_its_process_group_kills_only_the_sandbox(tmp_path: Path, mode: 
     assert done.returncode == 0, done.stderr  # the launcher lived to report
     assert done.stdout.split()[:2] == ["sandbox", "ended"] and done.stdout.split()[2] != "None"
     assert pids_with(token) == []
+
+
+LAUNCHER = """
+import os, sys, time
+from topobench.harness import sandbox
+sandbox.launch([sys.executable, "-c", "import time; time.sleep(60)", sys.argv[2]], sandbox.SandboxSpec(sys.argv[1], 300),
+               env={}, output_path=sys.argv[3])
+print("launched", flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_the_sandbox_dies_with_its_launcher(tmp_path: Path, mode: str) -> None:
+    require(mode)
+    token = f"sbx-{uuid.uuid4().hex}"
+    launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, mode, token, str(tmp_path / "out")],
+                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert launcher.stdout is not None and launcher.stdout.readline() == "launched\n"
+        assert pids_with(token, programs_only=True)
+    finally:
+        launcher.kill()
+        launcher.wait()
+    eventually(lambda: pids_with(token) == [])
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -20,17 +20,24 @@ code.  :func:`launch` starts it in one of two sandboxes and returns a
 * **Read-only filesystem** (``--ro-bind / /``) except the private ``scratch``
   folder (the working directory, also ``TMPDIR``); ``/tmp`` and ``/dev/shm``
   are fresh size-capped tmpfs mounts (the host's ``/tmp`` -- where other
-  contestants' scratch folders live -- is hidden; a Python installation or
-  plugin source under ``/tmp`` is bound back read-only, see :func:`launch`).
-* **Unprivileged uid**: 65534 inside a user namespace without capabilities,
-  nested user namespaces disabled.  Started by root, bwrap itself runs as uid
-  65534 too, so outside the namespace the contestant is ``nobody`` (it cannot
-  read root's private files); started by another user it is that user.
+  contestants' scratch folders live -- is hidden).
+* **Unprivileged uid** without capabilities.  Started by root, bwrap sets up
+  the namespaces and the command drops (``setpriv``) to a fresh uid of its own
+  from :data:`UID_RANGE` with ``no_new_privs``: it cannot read root's private
+  files, and the kernel's per-uid process count is that sandbox's alone.
+  Started by another user, bwrap runs unprivileged in a user namespace (uid
+  65534 there, nested user namespaces disabled) and outside it is that user,
+  so it can read what the user can read outside the hidden folders.
+* **Hidden folders**: ``/tmp`` and the launcher's home are fresh tmpfs mounts;
+  the Python installation, venv, user site-packages and editable sources the
+  command needs are bound back read-only (see :func:`_python_paths`).
 * **One memory and process budget** for all its processes: cgroup v2 where the
   launcher may create a child cgroup with the ``memory`` and ``pids``
-  controllers; otherwise (as on machines whose controllers are all on cgroup
-  v1) rlimits -- ``RLIMIT_NPROC`` counted by the kernel per user namespace, so
-  per sandbox, and ``RLIMIT_AS`` per process -- plus a watcher thread in the
+  controllers (``$TOPOBENCH_CGROUP`` names a delegated one); otherwise (as on
+  machines whose controllers are all on cgroup v1 -- cgroup v1 is not used)
+  rlimits -- ``RLIMIT_NPROC``, which the kernel counts per uid (the fresh one)
+  or per user namespace, so per sandbox, and ``RLIMIT_AS`` per process -- plus
+  a watcher thread in the
   launcher that sums the resident memory of every process in the namespace
   (and the bytes in its tmpfs mounts) and kills the whole sandbox when the sum
   exceeds the budget or the task count reaches it.  :meth:`Sandboxed.over_budget`
@@ -43,7 +50,8 @@ session and an environment marker), and :meth:`Sandboxed.kill` kills the group
 and every descendant it found.  There is no namespace: the contestant runs as
 the launcher's uid, sees every process, the network and the filesystem, and a
 double-forked daemon that leaves the session between two watcher polls and
-clears its environment can escape.
+clears its environment can escape; if the launcher itself is killed, only the
+command dies with it (``setpriv --pdeathsig``), not what it forked.
 
 What neither sandbox does: it shares the kernel (a kernel exploit escapes
 anything here); CPU time is not budgeted across processes (the referee's wall
@@ -57,6 +65,7 @@ allocation may briefly overshoot by what one process can touch in that time
 from __future__ import annotations
 
 import ast
+import errno
 import functools
 import json
 import os
@@ -402,14 +411,27 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
     return cache
 
 
-def _seed_numba_cache(scratch: Path, uid: int | None, python: str) -> Path:
+_PRIME_FAILED: dict[str, str] = {}
+
+
+def _seed_numba_cache(scratch: Path, uid: int | None, python: str) -> tuple[Path, str]:
     """A writable copy of the primed cache inside the scratch folder (numba
-    refuses a read-only cache folder: "no locator available")."""
+    refuses a read-only cache folder: "no locator available"), and how it went.
+    If priming fails (say, ``python`` has no topobench) the folder starts empty
+    -- numba then compiles inside the sandbox, slowly but correctly -- and the
+    failure is not retried in this process."""
     target = scratch / ".numba-cache"
-    source = prime_numba_cache(python)
-    shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
+    note = _PRIME_FAILED.get(python)
+    if note is None:
+        try:
+            source = prime_numba_cache(python)
+            shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
+            note = "primed"
+        except (InfrastructureError, OSError) as exc:
+            note = _PRIME_FAILED[python] = f"empty: {exc}"
+    target.mkdir(exist_ok=True)
     _chown_tree(target, uid)
-    return target
+    return target, note
 
 
 def _chown_tree(path: Path, uid: int | None) -> None:
@@ -419,6 +441,138 @@ def _chown_tree(path: Path, uid: int | None) -> None:
     for dirpath, dirnames, filenames in os.walk(path):
         for name in dirnames + filenames:
             os.chown(os.path.join(dirpath, name), uid, uid, follow_symlinks=False)
+
+
+# -- cgroup v2 --------------------------------------------------------------------------------
+
+#: a cgroup v2 folder delegated to topobench (used instead of the launcher's own cgroup)
+CGROUP_ENV = "TOPOBENCH_CGROUP"
+
+
+def _cgroup2_mount() -> Path | None:
+    try:
+        with open("/proc/self/mountinfo") as f:
+            for line in f:
+                left, _, right = line.partition(" - ")
+                if right.split(" ", 1)[0] == "cgroup2":
+                    return Path(left.split()[4])
+    except OSError:
+        pass
+    return None
+
+
+def _cgroup_parent() -> tuple[Path | None, str]:
+    """The cgroup v2 folder under which each sandbox gets a child with the
+    ``memory`` and ``pids`` controllers, or None and why not.
+
+    ``$TOPOBENCH_CGROUP`` names a delegated folder; otherwise the launcher's own
+    cgroup is tried, which works only where it may have children with those
+    controllers (the v2 rule: no processes in a cgroup that hands out
+    controllers, so in practice the root of a container's cgroup namespace)."""
+    explicit = os.environ.get(CGROUP_ENV)
+    if explicit:
+        folder = Path(explicit)
+    else:
+        mount = _cgroup2_mount()
+        if mount is None:
+            return None, "no cgroup v2 mounted"
+        try:
+            own = next(line.split(":", 2)[2].strip() for line in open("/proc/self/cgroup") if line.startswith("0::"))
+        except (OSError, StopIteration):
+            return None, "no cgroup v2 membership"
+        folder = mount / own.lstrip("/")
+    try:
+        enabled = set((folder / "cgroup.subtree_control").read_text().split())
+    except OSError:
+        return None, f"cgroup v2 folder {folder} is unreadable"
+    if not {"memory", "pids"} <= enabled:
+        return None, f"cgroup v2 at {folder} does not hand out the memory and pids controllers"
+    if not os.access(folder, os.W_OK):
+        return None, f"cgroup v2 at {folder} is not writable"
+    return folder, ""
+
+
+class _Cgroup:
+    """One sandbox's cgroup v2: ``memory.max`` (no swap) and ``pids.max`` are the
+    budget the kernel enforces on all its processes; ``cgroup.kill`` ends them."""
+
+    def __init__(self, parent: Path, spec: SandboxSpec, tasks: int) -> None:
+        self.path = parent / f"topobench-sandbox-{uuid.uuid4().hex[:16]}"
+        self.path.mkdir()
+        try:
+            self._write("memory.max", spec.memory_bytes)
+            self._write("pids.max", tasks)
+            if (self.path / "memory.swap.max").exists():
+                self._write("memory.swap.max", 0)
+        except OSError:
+            self.remove()
+            raise
+
+    def _write(self, name: str, value: object) -> None:
+        with open(self.path / name, "w") as f:
+            f.write(f"{value}\n")
+
+    def _counts(self, name: str) -> dict[str, int]:
+        try:
+            with open(self.path / name) as f:
+                return {k: int(v) for k, v in (line.split() for line in f if line.strip())}
+        except (OSError, ValueError):
+            return {}
+
+    def add(self, pids: Iterable[int]) -> None:
+        for pid in pids:
+            self._write("cgroup.procs", pid)
+
+    def pids(self) -> list[int]:
+        try:
+            with open(self.path / "cgroup.procs") as f:
+                return [int(x) for x in f.read().split()]
+        except (OSError, ValueError):
+            return []
+
+    def over_budget(self, spec: SandboxSpec) -> str | None:
+        """The kernel's verdict: an OOM kill at ``memory.max`` or a fork refused at ``pids.max``."""
+        if self._counts("memory.events").get("oom_kill", 0) > 0:
+            return f"memory budget exceeded: the cgroup reached memory.max = {spec.memory_mb} MB (kernel OOM kill)"
+        if self._counts("pids.events").get("max", 0) > 0:
+            return f"process budget exhausted: the cgroup refused a fork at pids.max = {spec.max_procs} tasks"
+        return None
+
+    def kill(self) -> None:
+        try:
+            self._write("cgroup.kill", 1)  # Linux >= 5.14: every process, atomically
+        except OSError:
+            pass
+        for pid in self.pids():
+            _kill(pid)
+
+    def remove(self) -> None:
+        deadline = time.monotonic() + 5.0
+        while True:
+            try:
+                self.path.rmdir()
+                return
+            except OSError as exc:
+                if exc.errno != errno.EBUSY or time.monotonic() > deadline:
+                    return  # gone already, or not ours to remove
+                time.sleep(0.005)  # its last processes are still exiting
+
+
+def _make_cgroup(spec: SandboxSpec, tasks: int) -> tuple[_Cgroup | None, str]:
+    parent, why = _cgroup_parent()
+    if parent is None:
+        return None, why
+    try:
+        return _Cgroup(parent, spec, tasks), ""
+    except OSError as exc:
+        return None, f"cannot create a cgroup under {parent}: {exc.strerror or exc}"
+
+
+def _budget_method(cgroup: _Cgroup | None, rlimits: bool, why: str) -> dict[str, str]:
+    """How the budget is enforced, for :meth:`Sandboxed.describe` (and why not by a cgroup)."""
+    if cgroup is not None:
+        return {"budget": "cgroup-v2+rlimits+watcher" if rlimits else "cgroup-v2+watcher", "cgroup": str(cgroup.path)}
+    return {"budget": "rlimits+watcher" if rlimits else "watcher", "budget_note": why}
 
 
 # -- starting a sandbox -----------------------------------------------------------------------
@@ -438,6 +592,8 @@ def _python_paths(python: str) -> list[str]:
     nothing of the installation is run outside the sandbox."""
     exe = Path(python)
     paths = {str(exe.parent.parent), str(exe.resolve().parent.parent)}
+    user_site = Path.home() / ".local" / "lib"
+    paths.update(str(site) for site in user_site.glob("python*/site-packages"))
     venv = exe.parent.parent
     if (venv / "pyvenv.cfg").exists():
         for site in venv.glob("lib/python*/site-packages"):
@@ -532,6 +688,15 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     its editable sources live under ``/tmp`` they are bound back read-only.
     Raises :class:`InfrastructureError` (kind ``sandbox``) if the sandbox cannot
     be set up -- never the contestant's fault.
+
+    Treat what the contestant leaves in ``scratch`` as hostile (a symlink may
+    point anywhere the launcher can read).
+
+    The sandbox dies with the *thread* that launched it (bwrap's
+    ``--die-with-parent``, ``setpriv --pdeathsig`` in process mode: the
+    kernel's parent-death signal follows the forking thread), so launch from a
+    thread that outlives it -- and a launcher killed by SIGKILL leaves nothing
+    running.
     """
     if not argv:
         raise OptionError("a sandbox needs a command to run")
@@ -546,8 +711,10 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
             os.chown(scratch_dir, uid, uid)
         marker = uuid.uuid4().hex
         full_env = {**_THREAD_ENV, **env, "TMPDIR": str(scratch_dir), MARKER_ENV: marker}
+        extra: dict[str, str] = {}
         if spec.mode == "bwrap":
-            full_env["NUMBA_CACHE_DIR"] = str(_seed_numba_cache(scratch_dir, uid, argv[0]))
+            cache, extra["numba_cache"] = _seed_numba_cache(scratch_dir, uid, argv[0])
+            full_env["NUMBA_CACHE_DIR"] = str(cache)
             full_env["HOME"] = str(scratch_dir)
         out_fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
     except OSError as exc:
@@ -556,7 +723,7 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         raise InfrastructureError("sandbox", f"cannot prepare the sandbox: {exc}") from exc
     try:
         if spec.mode == "bwrap":
-            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker)
+            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker, extra)
         return _launch_process(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, marker)
     except BaseException:
         if own_scratch:
@@ -567,40 +734,60 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
 
 
 def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
-                  scratch: Path, own_scratch: bool, uid: int | None, marker: str) -> Sandboxed:
+                  scratch: Path, own_scratch: bool, uid: int | None, marker: str, extra: dict[str, str]) -> Sandboxed:
     exe = _bwrap_exe()
     if exe is None or _bwrap_problem() is not None:
         raise InfrastructureError("sandbox", f"sandbox 'bwrap' is not available: {_bwrap_problem()}")
     tmpfs_bytes = str(spec.memory_bytes)
-    hidden = ["/tmp"] + ([str(Path.home())] if uid is not None and str(Path.home()) != "/" else [])
+    home = str(Path.home().resolve())
+    hidden = ["/tmp"] + ([home] if home != "/" and not _under("/tmp", home) and not _under(home, "/tmp") else [])
     mounts: list[str] = [arg for tmp in ("/tmp", "/dev/shm")
                          for arg in ("--perms", "1777", "--size", tmpfs_bytes, "--tmpfs", tmp)]
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
     mounts += _bind_back(hidden, _python_paths(argv[0]), scratch)
+    mounts += [arg for home in hidden[1:] for arg in ("--remount-ro", home)]  # no unbudgeted tmpfs to fill
     mounts += ["--chdir", str(scratch)]
+    # with a cgroup the processes are bwrap (outer), its reaper and the sandbox's tasks; without
+    # one, nproc: started by root the fresh uid's count is the sandbox's alone, otherwise the
+    # count is per user namespace and includes bwrap's reaper (pid 1)
+    cgroup, why = _make_cgroup(spec, spec.max_procs + 2)
+    limits = _rlimit_argv(spec, nproc=None if cgroup else spec.max_procs if uid is not None else spec.max_procs + 1)
     info_r, info_w = os.pipe()
-    # nproc: started by root the fresh uid's count is the sandbox's; otherwise the count is
-    # per user namespace and includes bwrap's reaper (pid 1)
-    limits = _rlimit_argv(spec, nproc=spec.max_procs if uid is not None else spec.max_procs + 1)
-    command = [*_bwrap_argv(exe, spec.network, mounts), "--info-fd", str(info_w), "--", *_drop_argv(uid),
+    gate_r, gate_w = os.pipe() if cgroup else (-1, -1)  # the reaper waits there until it is in the cgroup
+    gate = ["--block-fd", str(gate_r)] if cgroup else []
+    command = [*_bwrap_argv(exe, spec.network, mounts), "--info-fd", str(info_w), *gate, "--", *_drop_argv(uid),
                *limits, *argv]
     try:
         popen = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
-                                 pass_fds=(*pass_fds, info_w), start_new_session=True)
+                                 pass_fds=(*pass_fds, info_w, *([gate_r] if cgroup else [])), start_new_session=True)
     except OSError as exc:
         os.close(info_r)
+        if cgroup:
+            os.close(gate_w)
+            cgroup.remove()
         raise InfrastructureError("sandbox", f"cannot start bwrap: {exc}") from exc
     finally:
         os.close(info_w)
+        if cgroup:
+            os.close(gate_r)
     info = b""
     with os.fdopen(info_r, "rb") as f:
         info = f.read()  # bwrap closes the fd after writing; the command never holds it
     try:
         init_pid = int(json.loads(info)["child-pid"])
-    except (ValueError, KeyError, TypeError):
+        if cgroup:
+            cgroup.add([popen.pid, *_descendants(init_pid)])
+    except (ValueError, KeyError, TypeError, OSError) as exc:
         popen.kill()
         popen.wait()
-        raise InfrastructureError("sandbox", "bwrap could not set up the sandbox (see the sandbox output)") from None
+        if cgroup:
+            os.close(gate_w)
+            cgroup.remove()
+        why = f": {exc}" if isinstance(exc, OSError) else " (see the sandbox output)"
+        raise InfrastructureError("sandbox", f"bwrap could not set up the sandbox{why}") from None
+    if cgroup:
+        os.write(gate_w, b"go")
+        os.close(gate_w)
     init = _stat(init_pid)
     top = None
     deadline = time.monotonic() + 10.0
@@ -609,27 +796,43 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
         top = _stat(kids[0]) if kids else None
         if top is None:
             time.sleep(0.0005)
-    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker,
-                    init=init, top=top, describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
-                                                  "host_uid": uid if uid is not None else os.getuid(),
-                                                  "budget": "rlimits+watcher" if limits else "watcher"})
+    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=init, top=top, cgroup=cgroup,
+                    describe={"tool": _bwrap_version(), "uid": uid if uid is not None else SANDBOX_UID,
+                              "host_uid": uid if uid is not None else os.getuid(),
+                              **_budget_method(cgroup, bool(limits), why), **extra})
     box._start_watcher()
     return box
 
 
 def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
                     scratch: Path, own_scratch: bool, marker: str) -> Sandboxed:
-    prefix = _rlimit_argv(spec, nproc=None)
+    limits = _rlimit_argv(spec, nproc=None)
+    tie = shutil.which("setpriv") if sys.platform.startswith("linux") else None
+    # like bwrap's --die-with-parent: the command dies with the launching thread
+    prefix = [tie, "--pdeathsig=KILL", "--", *limits] if tie else limits
+    cgroup, why = _make_cgroup(spec, spec.max_procs)
     try:
         popen = subprocess.Popen([*prefix, *argv], env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
                                  pass_fds=pass_fds, cwd=scratch, start_new_session=True,
-                                 preexec_fn=None if prefix else _preexec_rlimits(spec))
+                                 preexec_fn=None if limits else _preexec_rlimits(spec))
     except OSError as exc:
+        if cgroup:
+            cgroup.remove()
         raise InfrastructureError("sandbox", f"cannot start the contestant: {exc}") from exc
+    if cgroup:
+        # no gate here: the command is still exec'ing its interpreter, and whatever it forked
+        # meanwhile is found by the descendant walk and moved too
+        try:
+            cgroup.add(_descendants(popen.pid))
+        except OSError as exc:
+            popen.kill()
+            popen.wait()
+            cgroup.remove()
+            raise InfrastructureError("sandbox", f"cannot move the contestant into its cgroup: {exc}") from exc
     top = _stat(popen.pid)
-    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top,
+    box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top, cgroup=cgroup,
                     describe={"tool": "process group (no namespace, same uid)", "uid": os.getuid(),
-                              "host_uid": os.getuid(), "budget": "rlimits+watcher" if prefix else "watcher"})
+                              "host_uid": os.getuid(), **_budget_method(cgroup, True, why)})
     box._start_watcher()
     return box
 
@@ -641,7 +844,7 @@ class Sandboxed:
     """A running sandbox: its processes, its budget watcher, and how to end it."""
 
     def __init__(self, spec: SandboxSpec, popen: subprocess.Popen[bytes], own_scratch: Path | None, marker: str, *,
-                 init: _Proc | None, top: _Proc | None, describe: dict[str, Any]) -> None:
+                 init: _Proc | None, top: _Proc | None, cgroup: _Cgroup | None, describe: dict[str, Any]) -> None:
         self.mode = spec.mode
         self.spec = spec
         self._popen = popen
@@ -649,9 +852,11 @@ class Sandboxed:
         self._marker = f"{MARKER_ENV}={marker}".encode()
         self._init = init  # bwrap: the namespace's pid 1 (its death ends every process inside)
         self._top = top  # the process running argv
+        self._cgroup = cgroup
         self.pid = top.pid if top is not None else (init.pid if init is not None else popen.pid)
         self._known: dict[int, _Proc] = {}
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # the watcher's measurements
+        self._kill_lock = threading.RLock()  # one ending at a time; waiters see it finished
         self._reason: str | None = None
         self._memory = 0
         self._peak = 0
@@ -662,8 +867,10 @@ class Sandboxed:
         self._ended = False
         self._describe = {"mode": self.mode, **describe,
                           "memory_mb": spec.memory_mb, "max_procs": spec.max_procs, "network": spec.network,
-                          "isolation": ("pid, network, ipc, uts, user and mount namespaces; read-only filesystem"
-                                        if self.mode == "bwrap" else
+                          "isolation": (("pid, network, ipc, uts and mount namespaces, a fresh uid"
+                                         if describe.get("uid") != SANDBOX_UID else
+                                         "pid, network, ipc, uts, user and mount namespaces")
+                                        + "; read-only filesystem" if self.mode == "bwrap" else
                                         "weaker: a process group and rlimits only -- no namespace, same uid, "
                                         "sees the host's processes, network and filesystem")}
 
@@ -676,14 +883,15 @@ class Sandboxed:
             if not _alive(self._init):
                 return []
             return [p for pid in _descendants(self._init.pid) if (p := _stat(pid)) and p.state not in ("Z", "X")]
-        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) if _alive(p)]
+        in_cgroup = [p for pid in self._cgroup.pids() if (p := _stat(pid))] if self._cgroup else []
+        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) + in_cgroup if _alive(p)]
         found: dict[int, _Proc] = {}
         for root in roots:
             for pid in _descendants(root.pid):
                 if pid not in found and (p := _stat(pid)) and p.state not in ("Z", "X"):
                     found[pid] = p
         if full_scan and self._top is not None:
-            group = {self._top.pgrp, self._top.session}
+            group = {self._top.pgrp, self._top.session} - {os.getpgrp(), os.getsid(0)}  # never the launcher's
             for pid in _all_pids():
                 if pid in found or pid == os.getpid():
                     continue
@@ -741,8 +949,10 @@ class Sandboxed:
             tasks = self._sandbox_tasks(members)
             self._memory, self._tasks = total, tasks
             self._peak = max(self._peak, total)
-            reason = None
-            if total > self.spec.memory_bytes:
+            reason = self._cgroup.over_budget(self.spec) if self._cgroup else None
+            if reason is not None:
+                pass
+            elif total > self.spec.memory_bytes:
                 reason = (f"memory budget exceeded: {total / 2**20:.0f} MB in {len(members)} processes "
                           f"> {self.spec.memory_mb} MB")
             elif tasks >= self.spec.max_procs:
@@ -770,27 +980,45 @@ class Sandboxed:
         return rc
 
     def _end_of_command(self) -> None:
-        """The command exited: in process mode kill what it left behind (bwrap's
-        namespace already took its processes with it)."""
-        if self._init is None and not self._ended:
-            self._kill_process_members(keep=None)
-        self._finish()
+        """The command exited: return only once nothing of the sandbox is left
+        (a kill under way in the watcher finishes first).  In process mode kill
+        what the command left behind; in bwrap the namespace takes its processes
+        with it once its pid 1 has gone."""
+        with self._kill_lock:
+            if self._ended:
+                return
+            if self._init is None:
+                self._kill_process_members(keep=None)
+            else:
+                self._await_namespace_end()
+            self._finish()
+
+    def _await_namespace_end(self) -> None:
+        """The namespace's pid 1 is gone, or a zombie: the kernel has then reaped
+        every other process of the namespace (it waits for them before pid 1 exits)."""
+        assert self._init is not None
+        deadline = time.monotonic() + 10.0
+        while _alive(self._init) and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if _alive(self._init):
+            raise InfrastructureError("sandbox", f"the sandbox's pid 1 ({self._init.pid}) survived SIGKILL")
 
     def kill(self) -> None:
         """Kill every process of the sandbox; returns once none is left."""
-        if self._init is not None:
-            _kill(self._init.pid)  # the kernel kills the rest of the namespace
-            _kill(self._popen.pid)
-            self._popen.wait()
-            deadline = time.monotonic() + 10.0
-            while _alive(self._init) and time.monotonic() < deadline:
-                time.sleep(0.001)
-            if _alive(self._init):
-                raise InfrastructureError("sandbox", f"the sandbox's pid 1 ({self._init.pid}) survived SIGKILL")
-        else:
-            self._kill_process_members(keep=None)
-            self._popen.wait()
-        self._finish()
+        with self._kill_lock:
+            if self._ended:
+                return
+            if self._cgroup is not None:
+                self._cgroup.kill()
+            if self._init is not None:
+                _kill(self._init.pid)  # the kernel kills the rest of the namespace
+                _kill(self._popen.pid)
+                self._popen.wait()
+                self._await_namespace_end()
+            else:
+                self._kill_process_members(keep=None)
+                self._popen.wait()
+            self._finish()
 
     def kill_others(self) -> None:
         """Kill every process of the sandbox except the one running ``argv``
@@ -817,12 +1045,11 @@ class Sandboxed:
         found twice in a row.  True when only ``keep`` (if any) is left."""
         quiet = 0
         for _ in range(200):
-            if keep is None and self._top is not None:
-                for group in {self._top.pgrp}:
-                    try:
-                        os.killpg(group, signal.SIGKILL)
-                    except (ProcessLookupError, PermissionError):
-                        pass
+            if keep is None and self._top is not None and self._top.pgrp != os.getpgrp():
+                try:
+                    os.killpg(self._top.pgrp, signal.SIGKILL)  # its own group: it leads a new session
+                except (ProcessLookupError, PermissionError):
+                    pass
             others = [p for p in self._members(full_scan=True)
                       if keep is None or p.pid != keep.pid]
             for p in others:
@@ -857,6 +1084,9 @@ class Sandboxed:
                 return
             self._ended = True
         self._stop.set()
+        if self._cgroup is not None:
+            self._cgroup.kill()  # the command is over: nothing of the sandbox may remain
+            self._cgroup.remove()
         if self._own_scratch is not None:
             shutil.rmtree(self._own_scratch, ignore_errors=True)
 
