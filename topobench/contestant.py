@@ -48,17 +48,6 @@ MAX_REQUEST = 64 * 2**20
 UNKNOWN_OPTION = {"__no_such_option__": 1}  #: ``topobench check``'s probe of an options model
 
 
-def _vm_size() -> int:
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmSize:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
-
-
 def _registry(plugins: list[str]) -> Any:
     from importlib import metadata
 
@@ -341,6 +330,8 @@ class _Session:
 def child(sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
     """Build the trial's strategy and manager, say hello (``K``, or ``e`` and why
     not), then serve the referee's frames until it closes the socket."""
+    from .harness.isolation import _vm_size  # the same cap as a trusted trial process
+
     limit = _vm_size() + int(request["memory_mb"]) * 2**20
     try:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
