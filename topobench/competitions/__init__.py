@@ -63,6 +63,8 @@ class Competition(BaseModel):
     description: str
     seed: int = Field(ge=0)
     time_limit_s: float = Field(120.0, gt=0)
+    step_time_limit_s: float | None = Field(None, gt=0, description="wall time per step (the referee waits no "
+                                            "longer for one action); null: the trial's limit")
     memory_mb: int = Field(2048, ge=64)
     tracks: list[Track]
 

@@ -25,6 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from .. import leaderboard
 from ..competitions import Competition, Task
 from .catalog import Catalog, referee_registry
+from .referee import ContestantPool
 from .executors import run_tasks
 from .isolation import Limits
 from .plan import plan
@@ -102,20 +103,25 @@ def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None
         console.print(f"note: dropped a torn last line of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]
     skipped = len(tasks) - len(todo)
-    limits = Limits(comp.time_limit_s, comp.memory_mb, sandbox=sandbox)
+    limits = Limits(comp.time_limit_s, comp.memory_mb, step_limit_s=comp.step_time_limit_s, sandbox=sandbox)
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
     recordings = record.upfront(todo) if record else {}
-    if todo:
-        failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg)
-    if record is not None and record.mode == "failed":
-        bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
-        if bad:
-            console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
-            for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}, reg):
-                pass
+    with ContestantPool(limits.sandbox, limits.memory_mb) as boxes:
+        if todo:
+            failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg,
+                                       boxes)
+        if record is not None and record.mode == "failed":
+            bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
+            if bad:
+                console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
+                for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad},
+                                   reg, boxes):
+                    pass
+        sandbox_used = boxes.describe()
     env = leaderboard.environment()
+    env["sandbox"] = sandbox_used  # provenance: how the contestants were confined
     mp = meta_path(results)
     mp.parent.mkdir(parents=True, exist_ok=True)
     mp.write_text(json.dumps(env, indent=1) + "\n")
@@ -126,12 +132,13 @@ def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None
 
 
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
-                      workers: int | None, scheduler: str | None, recordings: dict[str, Any], reg: Any = None) -> int:
+                      workers: int | None, scheduler: str | None, recordings: dict[str, Any], reg: Any = None,
+                      contestants: ContestantPool | None = None) -> int:
     """Run ``todo``, appending each result to ``store`` as it arrives, with progress
     on ``console``; returns how many failed (also used by ``reproduce``)."""
     failed = 0
     t0 = time.monotonic()
-    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg, contestants)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

@@ -109,17 +109,23 @@ def dask_trial(task_json: str, limits: Limits, record: Record = None) -> dict[st
     return run_one(task, limits, record, pool, reg)
 
 
-def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None
-              ) -> Iterator[tuple[Task, dict[str, Any]]]:
-    with ContestantPool(limits.sandbox, limits.memory_mb) as contestants, \
-            ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        futs = {pool.submit(run_one, t, limits, records.get(t.key), contestants, reg): t for t in tasks}
-        try:
-            for f in as_completed(futs):
-                yield futs[f], f.result()
-        finally:
-            for f in futs:
-                f.cancel()
+def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None,
+              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, dict[str, Any]]]:
+    """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
+    own = contestants is None
+    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb)
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            futs = {pool.submit(run_one, t, limits, records.get(t.key), boxes, reg): t for t in tasks}
+            try:
+                for f in as_completed(futs):
+                    yield futs[f], f.result()
+            finally:
+                for f in futs:
+                    f.cancel()
+    finally:
+        if own:
+            boxes.close()
 
 
 def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None,
@@ -148,14 +154,14 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
 
 
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
-              scheduler: str | None = None, records: dict[str, Record] | None = None, reg: Any = None
-              ) -> Iterator[tuple[Task, dict[str, Any]]]:
+              scheduler: str | None = None, records: dict[str, Record] | None = None, reg: Any = None,
+              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, dict[str, Any]]]:
     """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial;
     ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites)."""
     workers = workers or default_workers()
     records = records or {}
     if executor == "local":
-        return run_local(tasks, limits, workers, records, reg)
+        return run_local(tasks, limits, workers, records, reg, contestants)
     if executor == "dask":
         return run_dask(tasks, limits, workers, scheduler, records)
     raise OptionError(f"unknown executor {executor!r}; use one of: {', '.join(EXECUTORS)}")
