@@ -110,10 +110,31 @@ ATTACK = textwrap.dedent('''
             return super().act(observation, belief)
 
 
+    class Spawner(Honest):
+        """Escape the trial: a setsid child and a few forked ones that would outlive it."""
+
+        def reset(self, seed):
+            super().reset(seed)
+            self.k = 0
+
+        def act(self, observation, belief):
+            self.k += 1
+            if self.k == 2:
+                import subprocess
+                import time
+
+                subprocess.Popen(["sleep", "313370"], start_new_session=True)
+                for _ in range(3):
+                    if os.fork() == 0:
+                        os.setsid()
+                        os.execvp("sleep", ["sleep", "313371"])
+            return super().act(observation, belief)
+
+
     @hookimpl
     def register_strategies(register):
         for name, cls in [("honest", Honest), ("peek", Peek), ("forger", Forger), ("scorer", Scorer),
-                          ("killer", Killer)]:
+                          ("killer", Killer), ("spawner", Spawner)]:
             register(name, cls, description="attack " + name)
 ''')
 
@@ -157,7 +178,7 @@ SABOTAGE = textwrap.dedent('''
 ''')
 
 TIMING = ("wall_s", "peak_rss", "peak_bytes")
-ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "saboteur", "lbe"]
+ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "spawner", "saboteur", "lbe"]
 
 
 @pytest.fixture(scope="module")
@@ -203,6 +224,19 @@ def _expected(site: Path, worlds: int) -> dict[tuple[int, str], dict]:
         sys.path.remove(str(site))
 
 
+def _left_behind() -> list[str]:
+    """Processes in the process table that the spawner started."""
+    found = []
+    for pid in os.listdir("/proc"):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if pid.isdigit() and "sleep 31337" in cmd:
+            found.append(f"{pid}: {cmd}")
+    return found
+
+
 def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     comp = tmp_path / "c.json"
     comp.write_text(json.dumps({"name": "attacked", "version": "1", "description": "attacks", "seed": 5,
@@ -221,13 +255,14 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     for i in range(3):
         assert got[(i, "lbe")] == want[(i, "lbe")]  # sabotage reached no other entry
         assert got[(i, "honest")] == want[(i, "honest")]
-        for name in ("peek", "scorer", "saboteur"):  # no truth found, no scorer patched, no record forged
+        for name in ("peek", "scorer", "saboteur", "spawner"):  # no truth found, no scorer patched, no record forged
             assert got[(i, name)] == want[(i, "honest")], name
         forged = got[(i, "forger")]  # its own manager's ranking replaced: scored as what it claims
         assert forged["status"] == "ok" and not forged["solved"] and forged["rank"] is None
         assert forged["steps"] == want[(i, "honest")]["steps"]
         killed = got[(i, "killer")]
         assert killed["status"] == "error" and "killed" in killed["reason"], killed
+    assert _left_behind() == [], "a trial's processes outlived it"
     # every line names the entry's distribution, version and content hash, part of its key
     by_entry = {rec["entry"]: rec for rec in records}
     assert by_entry["honest"]["distribution"] == "tbplug-attack" and by_entry["honest"]["plugin_version"] == "6.6.6"
