@@ -304,3 +304,57 @@ def test_check_survives_the_attacks(site):
     assert len(failed) == 1 and failed[0]["name"].startswith("valid actions") and "killed" in failed[0]["detail"]
     r = run_cli("check", "peek", "--json", env=_env(site, "attack"))
     assert r.code == 0 and r.json()["ok"], r.out + r.err
+
+
+GOOD_HYP = {"vertices": 2, "pending": 1, "closed": False, "degrees": [2, 1], "edges": [[0, 0, 1, 0]],
+            "pending_ports": [[0, 1]], "position": [1, 0], "theta": None}
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"closed": "false"}, "valid boolean"),              # "false" is no bool
+    ({"vertices": True}, "valid integer"),              # true is no int
+    ({"degrees": [2]}, "1 degrees for 2 vertices"),
+    ({"edges": [[0, 0, 1, 5]]}, "port (1, 5) does not exist"),
+    ({"pending_ports": []}, "neither joined nor pending"),
+    ({"pending_ports": [[0, 0]]}, "used twice"),
+    ({"closed": True}, "closed flag disagrees"),
+    ({"position": [2, 0]}, "does not exist"),
+    ({"theta": float("nan")}, "finite"),
+    ({"vertices": 2**40}, "less than or equal"),
+])
+def test_the_referee_refuses_malformed_hypotheses(change, words):
+    """What a contestant returns is validated strictly before the scorer sees it."""
+    from pydantic import ValidationError
+
+    from topobench.harness.referee import Hypothesis
+
+    assert Hypothesis.model_validate_json(json.dumps(GOOD_HYP)).model_dump(mode="json") == GOOD_HYP
+    with pytest.raises(ValidationError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        Hypothesis.model_validate_json(json.dumps({**GOOD_HYP, **change}))
+
+
+def test_a_contestant_that_cannot_start_is_an_infrastructure_failure(monkeypatch):
+    """Never a trial result: the referee raises InfrastructureError("sandbox")."""
+    import topobench.harness.referee as referee
+    from topobench.errors import InfrastructureError
+    from topobench.harness.isolation import Limits
+    from topobench.protocols import TrialSpec
+
+    import sys
+
+    monkeypatch.setattr(referee, "contestant_argv", lambda *a: [sys.executable, "-c", "raise SystemExit(3)"])
+    with referee.ContestantPool("process") as pool, pytest.raises(InfrastructureError) as err:
+        referee.referee_trial(TrialSpec(world="ci-tiny:0", stop="steps:3"), Limits(sandbox="process"), (), pool)
+    assert err.value.kind == "sandbox" and "did not start" in str(err.value)
+
+
+def test_a_worker_with_a_different_plugin_is_an_infrastructure_failure():
+    from topobench.errors import InfrastructureError
+    from topobench.harness.executors import _worker_state
+    from topobench.harness.isolation import Limits
+
+    with pytest.raises(InfrastructureError) as err:
+        _worker_state(Limits(sandbox="process"), {"randomwalk": "0" * 64})
+    assert err.value.kind == "plugin-mismatch" and "differs from the client's" in str(err.value)
+    with pytest.raises(InfrastructureError, match="'nosuch' is not installed on this worker"):
+        _worker_state(Limits(sandbox="process"), {"nosuch": "0" * 64})

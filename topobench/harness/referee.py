@@ -191,6 +191,7 @@ class Contestant:
         self.manager_status = "ok"
         self.steps = 0
         self.exc: str | None = None  #: the class name of the last exception the contestant reported
+        self.who = ""  #: whose failure it was ("strategy 'x'", "manager 'y'")
 
     # -- transport ---------------------------------------------------------------------
     def _raise(self, fault: TrialFault) -> None:
@@ -248,7 +249,7 @@ class Contestant:
 
     def _failure(self) -> TrialFault:
         doc: _FailureDoc = self._blob(_FAILURE)
-        self.exc = doc.exc
+        self.exc, self.who = doc.exc, doc.who
         status = "error" if doc.status == "options" else doc.status
         return TrialFault(status, doc.reason)
 
@@ -290,7 +291,7 @@ class Contestant:
         elif tag == wire.FAILED:
             fault = self._failure()
             self._take_final()
-            if fault.args[0].startswith("strategy"):
+            if self.who.startswith("strategy"):
                 self.pending = fault  # raised when the loop asks the strategy
             else:
                 self._raise(fault)
