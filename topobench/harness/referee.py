@@ -28,6 +28,10 @@ one go; when the walk ends it sends the final hypotheses unasked.  Between
 trials every process of the sandbox but the zygote is killed, so nothing a
 trial starts outlives it.
 
+Recording.  The recorder stays here; each step it asks the contestant for a
+snapshot (how many hypotheses it holds, its whole ranking, its recoveries),
+validated like the final ranking, and finds the true map's rank itself.
+
 Limits.  Wall time per trial (``time_limit_s``) and per step
 (``step_limit_s``; default the trial's) are the referee's clock: a contestant
 that does not answer in time is killed, status ``timeout``.  Memory: the child
