@@ -481,7 +481,11 @@ class Zygote:
 
     def begin(self, request: dict[str, Any], limits: Limits) -> tuple[Contestant, int]:
         mine, theirs = wire.socketpair()
-        offset = os.path.getsize(self.out_path) if os.path.exists(self.out_path) else 0
+        try:  # each trial's output starts afresh (the file is O_APPEND): one trial's prints never fill the
+            os.truncate(self.out_path, 0)  # size limit of the next, and the tail is this trial's alone
+        except OSError:
+            pass
+        offset = 0
         self.child_exit = None
         try:
             socket.send_fds(self.ctl, [b"F" + json.dumps(request).encode()], [theirs.fileno()])
