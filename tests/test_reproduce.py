@@ -170,6 +170,7 @@ def test_executors_pass_a_tasks_kind_through_local_and_dask_entry_points():
     spec = _kind_spec("paper-10-1.2:1", manager="dst", manager_options={"cap": 500_000})
     kind = "topobench.reproduce.kinds:table1"
     want = kinds.table1(spec).measures
-    [(_, local)] = list(run_tasks("local", [Task(key="k", ident={}, spec=spec, kind=kind)], Limits(120, 2048), 1))
+    task = Task(key="k", ident={}, spec=spec, kind=kind)
+    [(_, local)] = list(run_tasks("local", [task], Limits(120, 2048), 1))
     assert local["measures"] == want
-    assert dask_trial(spec.model_dump_json(), 120, 2048, None, kind)["measures"] == want
+    assert dask_trial(task.model_dump_json(), Limits(120, 2048))["measures"] == want
