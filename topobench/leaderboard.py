@@ -140,9 +140,7 @@ def markdown(doc: dict[str, Any]) -> str:
     env = doc["environment"]
     lines = [f"# Leaderboard: {doc['competition']} (version {doc['version']})", "",
              f"Generated {env.get('date')} by topobench {env.get('topobench')} on {env.get('platform')} "
-             f"({env.get('machine')}, {env.get('cpus')} CPUs), Python {env.get('python')}, numpy {env.get('numpy')}."
-             + (f" Contestants ran in the {env['sandbox'].get('mode')} sandbox ({env['sandbox'].get('tool', '-')})."
-                if isinstance(env.get("sandbox"), dict) else ""),
+             f"({env.get('machine')}, {env.get('cpus')} CPUs), Python {env.get('python')}, numpy {env.get('numpy')}.",
              "", "Solved = the true map is retained (anchored, rotation-preserving match) when the trial ends; "
              f"the interval is a {int(CI_LEVEL * 100)}% bootstrap CI. Ranked by solved fraction, then median "
              "steps to edge coverage.", "",
