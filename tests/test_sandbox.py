@@ -211,7 +211,8 @@ def test_kill_leaves_no_setsid_or_double_forked_survivor(tmp_path: Path, mode: s
     require(mode)
     run = Run(tmp_path, mode, ESCAPERS)
     run.wait_for("spawned")
-    assert len(pids_with(run.token, programs_only=True)) == 3  # the program, the setsid child, the daemon
+    # the program, the setsid child, the daemon (once its parent has exited)
+    eventually(lambda: len(pids_with(run.token, programs_only=True)) == 3)
     run.box.kill()
     assert pids_with(run.token) == []
     assert run.box.poll() is not None
