@@ -377,6 +377,32 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     assert (tmp_path / "scratch" / "scratch-file").read_text() == "ok"
 
 
+def test_bwrap_binds_back_the_pythonpath_and_ro_paths_under_hidden_folders(tmp_path: Path) -> None:
+    """A plugin pip-installed with ``--target`` under /tmp (as the tests do) and
+    a data folder named in ``ro_paths`` are readable, and only readable."""
+    require("bwrap")
+    lib, data = tmp_path / "lib", tmp_path / "data"
+    lib.mkdir()
+    data.mkdir()
+    (lib / "tb_sbx_probe.py").write_text("VALUE = 42\n")
+    (data / "table.txt").write_text("7\n")
+    (data / "table.txt").chmod(0o666)  # writable by anyone: only the read-only bind stops the write
+    code = """
+    import sys, tb_sbx_probe
+    print(tb_sbx_probe.VALUE, open(sys.argv[2]).read().strip(), flush=True)
+    try:
+        open(sys.argv[2], "a")
+    except OSError as exc:
+        print(exc.strerror.replace(" ", "-"), flush=True)
+    """
+    token = f"sbx-{uuid.uuid4().hex}"
+    box = sandbox.launch([sys.executable, "-c", textwrap.dedent(code), token, str(data / "table.txt")],
+                         SandboxSpec("bwrap", memory_mb=300), env={"PYTHONPATH": str(lib)},
+                         output_path=str(tmp_path / "out"), scratch=str(tmp_path / "scratch"), ro_paths=(str(data),))
+    assert box.wait(30) == 0, (tmp_path / "out").read_text()
+    assert (tmp_path / "out").read_text().split() == ["42", "7", "Read-only-file-system"]
+
+
 def test_process_mode_writes_in_its_scratch_folder(tmp_path: Path) -> None:
     with Run(tmp_path, "process", "open('scratch-file', 'w').write('ok')") as run:
         assert run.box.wait(20) == 0, run.text()

@@ -613,6 +613,11 @@ def _python_paths(python: str) -> list[str]:
     return sorted(paths)
 
 
+def _existing(paths: Iterable[str]) -> list[str]:
+    """The absolute, resolved forms of those ``paths`` that exist."""
+    return [str(Path(p).resolve()) for p in paths if p and os.path.exists(p)]
+
+
 def _bind_back(hidden: list[str], needed: list[str], scratch: Path) -> list[str]:
     """bwrap mounts that put the ``needed`` paths lying under a ``hidden`` folder
     (a fresh tmpfs inside) back, read-only, and ``scratch`` read-write.  The
@@ -675,7 +680,7 @@ def _preexec_rlimits(spec: SandboxSpec) -> Any:
 
 
 def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds: tuple[int, ...] = (),
-           output_path: str, scratch: str | None = None) -> Sandboxed:
+           output_path: str, scratch: str | None = None, ro_paths: tuple[str, ...] = ()) -> Sandboxed:
     """Start ``argv`` (``argv[0]`` is a Python executable) in the sandbox ``spec``.
 
     stdin is ``/dev/null``; stdout and stderr of every process inside go to
@@ -684,8 +689,10 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     besides the private tmpfs ``/tmp`` (created, and removed once the sandbox is
     over, when None; a given folder is made the sandbox uid's and kept).  In
     bwrap mode ``NUMBA_CACHE_DIR`` points at a copy of the primed cache (see
-    :func:`prime_numba_cache`) in ``scratch``; if ``argv[0]``'s installation or
-    its editable sources live under ``/tmp`` they are bound back read-only.
+    :func:`prime_numba_cache`) in ``scratch``.  What the command needs from the
+    hidden folders (``/tmp``, the launcher's home) is bound back read-only:
+    ``argv[0]``'s installation and editable sources, the folders on the
+    ``PYTHONPATH`` of ``env``, and ``ro_paths``.
     Raises :class:`InfrastructureError` (kind ``sandbox``) if the sandbox cannot
     be set up -- never the contestant's fault.
 
@@ -723,7 +730,10 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         raise InfrastructureError("sandbox", f"cannot prepare the sandbox: {exc}") from exc
     try:
         if spec.mode == "bwrap":
-            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker, extra)
+            readable = [*_python_paths(argv[0]), *_existing(env.get("PYTHONPATH", "").split(os.pathsep)),
+                        *_existing(ro_paths)]
+            return _launch_bwrap(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, uid, marker, extra,
+                                 readable)
         return _launch_process(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, marker)
     except BaseException:
         if own_scratch:
@@ -734,7 +744,8 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
 
 
 def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_fds: tuple[int, ...], out_fd: int,
-                  scratch: Path, own_scratch: bool, uid: int | None, marker: str, extra: dict[str, str]) -> Sandboxed:
+                  scratch: Path, own_scratch: bool, uid: int | None, marker: str, extra: dict[str, str],
+                  readable: list[str]) -> Sandboxed:
     exe = _bwrap_exe()
     if exe is None or _bwrap_problem() is not None:
         raise InfrastructureError("sandbox", f"sandbox 'bwrap' is not available: {_bwrap_problem()}")
@@ -744,7 +755,7 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     mounts: list[str] = [arg for tmp in ("/tmp", "/dev/shm")
                          for arg in ("--perms", "1777", "--size", tmpfs_bytes, "--tmpfs", tmp)]
     mounts += [arg for home in hidden[1:] for arg in ("--tmpfs", home)]
-    mounts += _bind_back(hidden, _python_paths(argv[0]), scratch)
+    mounts += _bind_back(hidden, readable, scratch)
     mounts += [arg for home in hidden[1:] for arg in ("--remount-ro", home)]  # no unbudgeted tmpfs to fill
     mounts += ["--chdir", str(scratch)]
     # with a cgroup the processes are bwrap (outer), its reaper and the sandbox's tasks; without
