@@ -570,9 +570,11 @@ def _make_cgroup(spec: SandboxSpec, tasks: int) -> tuple[_Cgroup | None, str]:
 
 def _budget_method(cgroup: _Cgroup | None, rlimits: bool, why: str) -> dict[str, str]:
     """How the budget is enforced, for :meth:`Sandboxed.describe` (and why not by a cgroup)."""
-    if cgroup is not None:
-        return {"budget": "cgroup-v2+rlimits+watcher" if rlimits else "cgroup-v2+watcher", "cgroup": str(cgroup.path)}
-    return {"budget": "rlimits+watcher" if rlimits else "watcher", "budget_note": why}
+    parts = ["cgroup-v2"] if cgroup is not None else []
+    parts += ["rlimits"] if rlimits else []
+    parts += ["watcher"] if os.path.isdir("/proc/self/task") else []  # the watcher reads /proc (not on macOS)
+    method = "+".join(parts) or "none"
+    return {"budget": method, "cgroup": str(cgroup.path)} if cgroup is not None else {"budget": method, "budget_note": why}
 
 
 # -- starting a sandbox -----------------------------------------------------------------------
