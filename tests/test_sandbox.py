@@ -26,6 +26,7 @@ import pytest
 
 from topobench.errors import InfrastructureError, OptionError
 from topobench.harness import sandbox
+from topobench.harness.cgroup2 import cgroup_parent
 from topobench.harness.sandbox import SandboxSpec
 
 MODES = ["bwrap", "process"]
@@ -137,7 +138,7 @@ def test_describe_names_the_mode_and_budget_method(tmp_path: Path, mode: str) ->
         assert run.box.wait(20) == 0
         info = run.box.describe()
     assert info["mode"] == mode and info["memory_mb"] == 600 and info["max_procs"] == 64
-    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if sandbox._cgroup_parent()[0] else "rlimits+watcher")
+    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if cgroup_parent()[0] else "rlimits+watcher")
     if mode == "bwrap":
         assert info["tool"].startswith("bubblewrap ") and info["uid"] != 0 and info["host_uid"] != 0
         assert info["numba_cache"] == "primed"

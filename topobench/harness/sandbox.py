@@ -65,7 +65,6 @@ allocation may briefly overshoot by what one process can touch in that time
 from __future__ import annotations
 
 import ast
-import errno
 import functools
 import json
 import os
@@ -78,12 +77,18 @@ import tempfile
 import threading
 import time
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InfrastructureError, OptionError
+from .cgroup2 import CGROUP_ENV, Cgroup, cgroup_parent
+from .numba_cache import THREAD_ENV, numba_cache_dir, prime_numba_cache, seed_numba_cache
+from .procfs import Proc, all_pids, alive, children, descendants, has_marker, pss_bytes, read_stat, sigkill
+
+__all__ = ["CGROUP_ENV", "SANDBOXES", "SandboxSpec", "Sandboxed", "available", "launch", "numba_cache_dir",
+           "prime_numba_cache", "resolve"]
 
 SANDBOXES = ("auto", "bwrap", "process")
 #: the Debian/Ubuntu package that provides ``bwrap``
@@ -101,12 +106,6 @@ AS_HEADROOM_MB = 1024
 #: environment variable carrying each sandbox's marker (how the process mode
 #: finds daemons that left its session)
 MARKER_ENV = "TOPOBENCH_SANDBOX_ID"
-#: single-threaded numeric libraries: threads count against the task budget
-#: (the kernel's RLIMIT_NPROC counts threads) and would share one CPU anyway
-_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-               "NUMBA_NUM_THREADS": "1"}
-_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
-
 
 @dataclass(frozen=True)
 class SandboxSpec:
@@ -242,333 +241,20 @@ def resolve(mode: str) -> str:
     return mode
 
 
-# -- /proc ------------------------------------------------------------------------------------
+# -- the budget -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _Proc:
-    pid: int
-    ppid: int
-    pgrp: int
-    session: int
-    state: str
-    threads: int
-    rss_bytes: int
-    start: int  # clock ticks since boot: with pid, identifies a process across pid reuse
-
-
-def _stat(pid: int) -> _Proc | None:
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as f:
-            raw = f.read().decode("ascii", "replace")
-    except OSError:
-        return None
-    fields = raw[raw.rfind(")") + 2:].split()  # the command name may hold spaces and ')'
-    try:
-        return _Proc(pid, int(fields[1]), int(fields[2]), int(fields[3]), fields[0], int(fields[17]),
-                     int(fields[21]) * _PAGE, int(fields[19]))
-    except (IndexError, ValueError):
-        return None
-
-
-def _children(pid: int) -> list[int]:
-    """Children of every thread of ``pid`` (the kernel's own list, not a /proc scan)."""
-    out: list[int] = []
-    try:
-        tids = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        return out
-    for tid in tids:
-        try:
-            with open(f"/proc/{pid}/task/{tid}/children") as f:
-                out.extend(int(c) for c in f.read().split())
-        except (OSError, ValueError):
-            pass
-    return out
-
-
-def _descendants(root: int) -> Iterator[int]:
-    seen = {root}
-    todo = [root]
-    while todo:
-        pid = todo.pop()
-        yield pid
-        for child in _children(pid):
-            if child not in seen:
-                seen.add(child)
-                todo.append(child)
-
-
-def _all_pids() -> list[int]:
-    try:
-        return [int(name) for name in os.listdir("/proc") if name.isdigit()]
-    except OSError:
-        return []
-
-
-def _has_marker(pid: int, marker: bytes) -> bool:
-    try:
-        with open(f"/proc/{pid}/environ", "rb") as f:
-            return marker in f.read().split(b"\0")
-    except OSError:
-        return False
-
-
-def _pss_bytes(pid: int) -> int:
-    """Proportional set size (shared pages split among their users); RSS if unreadable."""
-    try:
-        with open(f"/proc/{pid}/smaps_rollup") as f:
-            for line in f:
-                if line.startswith("Pss:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError):
-        pass
-    proc = _stat(pid)
-    return proc.rss_bytes if proc else 0
-
-
-def _kill(pid: int, sig: int = signal.SIGKILL) -> None:
-    try:
-        os.kill(pid, sig)
-    except (ProcessLookupError, PermissionError):
-        pass
-
-
-def _alive(proc: _Proc) -> bool:
-    now = _stat(proc.pid)
-    return now is not None and now.start == proc.start and now.state not in ("Z", "X")
-
-
-# -- the numba cache --------------------------------------------------------------------------
-
-
-def numba_cache_dir() -> Path:
-    """Where this installation's compiled numba kernels are cached for sandboxes
-    (``TOPOBENCH_NUMBA_CACHE`` overrides): outside every sandbox, written only by
-    :func:`prime_numba_cache`, which imports no plugin, so no contestant can
-    poison what the others load."""
-    override = os.environ.get("TOPOBENCH_NUMBA_CACHE")
-    if override:
-        return Path(override)
-    import hashlib
-
-    tag = hashlib.sha256(str(Path(__file__).resolve().parent.parent).encode()).hexdigest()[:12]
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "topobench" / f"numba-{tag}"
-
-
-def _source_stamp() -> str:
-    """Size and mtime of every topobench module: a changed kernel means a re-prime."""
-    root = Path(__file__).resolve().parent.parent
-    parts = []
-    for path in sorted(root.rglob("*.py")):
-        st = path.stat()
-        parts.append(f"{path.relative_to(root)}:{st.st_size}:{st.st_mtime_ns}")
-    import hashlib
-
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()
-
-
-_PRIME_SCRIPT = """
-from topobench.plugins import load_registry
-from topobench.protocols import TrialSpec
-from topobench.harness.trial import run_trial
-reg = load_registry(entry_points=[])
-run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", manager_options={"n": 4}, stop="steps:30"), reg)
-run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", stop="steps:30", features={"sigma": 4.0},
-                    manager_options={"n": 4, "use_features": True}), reg)
-"""
-
-_PRIME_LOCK = threading.Lock()
-_PRIMED: dict[str, Path] = {}
-
-
-def prime_numba_cache(python: str = sys.executable) -> Path:
-    """Compile topobench's kernels into :func:`numba_cache_dir` (built-ins only,
-    no plugin imported) unless it is current; returns the folder.  Safe to call
-    from concurrent processes (an ``fcntl`` lock) and cheap when current."""
-    import fcntl
-
-    cache = numba_cache_dir()
-    with _PRIME_LOCK:
-        if python in _PRIMED:
-            return _PRIMED[python]
-        stamp = _source_stamp() + ":" + python
-        cache.mkdir(parents=True, exist_ok=True)
-        with open(cache / ".lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            stamp_file = cache / ".stamp"
-            if stamp_file.exists() and stamp_file.read_text() == stamp:
-                _PRIMED[python] = cache
-                return cache
-            env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), **_THREAD_ENV}
-            done = subprocess.run([python, "-c", _PRIME_SCRIPT], env=env, capture_output=True, text=True)
-            if done.returncode != 0:
-                tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
-                raise InfrastructureError("sandbox", f"compiling the numba kernels for the sandbox failed: {tail}")
-            stamp_file.write_text(stamp)
-        _PRIMED[python] = cache
-    return cache
-
-
-_PRIME_FAILED: dict[str, str] = {}
-
-
-def _seed_numba_cache(scratch: Path, uid: int | None, python: str) -> tuple[Path, str]:
-    """A writable copy of the primed cache inside the scratch folder (numba
-    refuses a read-only cache folder: "no locator available"), and how it went.
-    If priming fails (say, ``python`` has no topobench) the folder starts empty
-    -- numba then compiles inside the sandbox, slowly but correctly -- and the
-    failure is not retried in this process."""
-    target = scratch / ".numba-cache"
-    note = _PRIME_FAILED.get(python)
-    if note is None:
-        try:
-            source = prime_numba_cache(python)
-            shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
-            note = "primed"
-        except (InfrastructureError, OSError) as exc:
-            note = _PRIME_FAILED[python] = f"empty: {exc}"
-    target.mkdir(exist_ok=True)
-    _chown_tree(target, uid)
-    return target, note
-
-
-def _chown_tree(path: Path, uid: int | None) -> None:
-    if uid is None:
-        return
-    os.chown(path, uid, uid)
-    for dirpath, dirnames, filenames in os.walk(path):
-        for name in dirnames + filenames:
-            os.chown(os.path.join(dirpath, name), uid, uid, follow_symlinks=False)
-
-
-# -- cgroup v2 --------------------------------------------------------------------------------
-
-#: a cgroup v2 folder delegated to topobench (used instead of the launcher's own cgroup)
-CGROUP_ENV = "TOPOBENCH_CGROUP"
-
-
-def _cgroup2_mount() -> Path | None:
-    try:
-        with open("/proc/self/mountinfo") as f:
-            for line in f:
-                left, _, right = line.partition(" - ")
-                if right.split(" ", 1)[0] == "cgroup2":
-                    return Path(left.split()[4])
-    except OSError:
-        pass
-    return None
-
-
-def _cgroup_parent() -> tuple[Path | None, str]:
-    """The cgroup v2 folder under which each sandbox gets a child with the
-    ``memory`` and ``pids`` controllers, or None and why not.
-
-    ``$TOPOBENCH_CGROUP`` names a delegated folder; otherwise the launcher's own
-    cgroup is tried, which works only where it may have children with those
-    controllers (the v2 rule: no processes in a cgroup that hands out
-    controllers, so in practice the root of a container's cgroup namespace)."""
-    explicit = os.environ.get(CGROUP_ENV)
-    if explicit:
-        folder = Path(explicit)
-    else:
-        mount = _cgroup2_mount()
-        if mount is None:
-            return None, "no cgroup v2 mounted"
-        try:
-            own = next(line.split(":", 2)[2].strip() for line in open("/proc/self/cgroup") if line.startswith("0::"))
-        except (OSError, StopIteration):
-            return None, "no cgroup v2 membership"
-        folder = mount / own.lstrip("/")
-    try:
-        enabled = set((folder / "cgroup.subtree_control").read_text().split())
-    except OSError:
-        return None, f"cgroup v2 folder {folder} is unreadable"
-    if not {"memory", "pids"} <= enabled:
-        return None, f"cgroup v2 at {folder} does not hand out the memory and pids controllers"
-    if not os.access(folder, os.W_OK):
-        return None, f"cgroup v2 at {folder} is not writable"
-    return folder, ""
-
-
-class _Cgroup:
-    """One sandbox's cgroup v2: ``memory.max`` (no swap) and ``pids.max`` are the
-    budget the kernel enforces on all its processes; ``cgroup.kill`` ends them."""
-
-    def __init__(self, parent: Path, spec: SandboxSpec, tasks: int) -> None:
-        self.path = parent / f"topobench-sandbox-{uuid.uuid4().hex[:16]}"
-        self.path.mkdir()
-        try:
-            self._write("memory.max", spec.memory_bytes)
-            self._write("pids.max", tasks)
-            if (self.path / "memory.swap.max").exists():
-                self._write("memory.swap.max", 0)
-        except OSError:
-            self.remove()
-            raise
-
-    def _write(self, name: str, value: object) -> None:
-        with open(self.path / name, "w") as f:
-            f.write(f"{value}\n")
-
-    def _counts(self, name: str) -> dict[str, int]:
-        try:
-            with open(self.path / name) as f:
-                return {k: int(v) for k, v in (line.split() for line in f if line.strip())}
-        except (OSError, ValueError):
-            return {}
-
-    def add(self, pids: Iterable[int]) -> None:
-        for pid in pids:
-            self._write("cgroup.procs", pid)
-
-    def pids(self) -> list[int]:
-        try:
-            with open(self.path / "cgroup.procs") as f:
-                return [int(x) for x in f.read().split()]
-        except (OSError, ValueError):
-            return []
-
-    def over_budget(self, spec: SandboxSpec) -> str | None:
-        """The kernel's verdict: an OOM kill at ``memory.max`` or a fork refused at ``pids.max``."""
-        if self._counts("memory.events").get("oom_kill", 0) > 0:
-            return f"memory budget exceeded: the cgroup reached memory.max = {spec.memory_mb} MB (kernel OOM kill)"
-        if self._counts("pids.events").get("max", 0) > 0:
-            return f"process budget exhausted: the cgroup refused a fork at pids.max = {spec.max_procs} tasks"
-        return None
-
-    def kill(self) -> None:
-        try:
-            self._write("cgroup.kill", 1)  # Linux >= 5.14: every process, atomically
-        except OSError:
-            pass
-        for pid in self.pids():
-            _kill(pid)
-
-    def remove(self) -> None:
-        deadline = time.monotonic() + 5.0
-        while True:
-            try:
-                self.path.rmdir()
-                return
-            except OSError as exc:
-                if exc.errno != errno.EBUSY or time.monotonic() > deadline:
-                    return  # gone already, or not ours to remove
-                time.sleep(0.005)  # its last processes are still exiting
-
-
-def _make_cgroup(spec: SandboxSpec, tasks: int) -> tuple[_Cgroup | None, str]:
-    parent, why = _cgroup_parent()
+def _make_cgroup(spec: SandboxSpec, overhead: int) -> tuple[Cgroup | None, str]:
+    parent, why = cgroup_parent()
     if parent is None:
         return None, why
     try:
-        return _Cgroup(parent, spec, tasks), ""
+        return Cgroup(parent, spec.memory_mb, spec.max_procs, overhead), ""
     except OSError as exc:
         return None, f"cannot create a cgroup under {parent}: {exc.strerror or exc}"
 
 
-def _budget_method(cgroup: _Cgroup | None, rlimits: bool, why: str) -> dict[str, str]:
+def _budget_method(cgroup: Cgroup | None, rlimits: bool, why: str) -> dict[str, str]:
     """How the budget is enforced, for :meth:`Sandboxed.describe` (and why not by a cgroup)."""
     parts = ["cgroup-v2"] if cgroup is not None else []
     parts += ["rlimits"] if rlimits else []
@@ -719,10 +405,10 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         if uid is not None:
             os.chown(scratch_dir, uid, uid)
         marker = uuid.uuid4().hex
-        full_env = {**_THREAD_ENV, **env, "TMPDIR": str(scratch_dir), MARKER_ENV: marker}
+        full_env = {**THREAD_ENV, **env, "TMPDIR": str(scratch_dir), MARKER_ENV: marker}
         extra: dict[str, str] = {}
         if spec.mode == "bwrap":
-            cache, extra["numba_cache"] = _seed_numba_cache(scratch_dir, uid, argv[0])
+            cache, extra["numba_cache"] = seed_numba_cache(scratch_dir, uid, argv[0])
             full_env["NUMBA_CACHE_DIR"] = str(cache)
             full_env["HOME"] = str(scratch_dir)
         out_fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
@@ -763,7 +449,7 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     # with a cgroup the processes are bwrap (outer), its reaper and the sandbox's tasks; without
     # one, nproc: started by root the fresh uid's count is the sandbox's alone, otherwise the
     # count is per user namespace and includes bwrap's reaper (pid 1)
-    cgroup, why = _make_cgroup(spec, spec.max_procs + 2)
+    cgroup, why = _make_cgroup(spec, overhead=2)
     limits = _rlimit_argv(spec, nproc=None if cgroup else spec.max_procs if uid is not None else spec.max_procs + 1)
     info_r, info_w = os.pipe()
     gate_r, gate_w = os.pipe() if cgroup else (-1, -1)  # the reaper waits there until it is in the cgroup
@@ -789,7 +475,7 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     try:
         init_pid = int(json.loads(info)["child-pid"])
         if cgroup:
-            cgroup.add([popen.pid, *_descendants(init_pid)])
+            cgroup.add([popen.pid, *descendants(init_pid)])
     except (ValueError, KeyError, TypeError, OSError) as exc:
         popen.kill()
         popen.wait()
@@ -801,12 +487,12 @@ def _launch_bwrap(argv: list[str], spec: SandboxSpec, env: dict[str, str], pass_
     if cgroup:
         os.write(gate_w, b"go")
         os.close(gate_w)
-    init = _stat(init_pid)
+    init = read_stat(init_pid)
     top = None
     deadline = time.monotonic() + 10.0
     while init is not None and top is None and popen.poll() is None and time.monotonic() < deadline:
-        kids = _children(init_pid)
-        top = _stat(kids[0]) if kids else None
+        kids = children(init_pid)
+        top = read_stat(kids[0]) if kids else None
         if top is None:
             time.sleep(0.0005)
     box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=init, top=top, cgroup=cgroup,
@@ -823,7 +509,7 @@ def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pas
     tie = shutil.which("setpriv") if sys.platform.startswith("linux") else None
     # like bwrap's --die-with-parent: the command dies with the launching thread
     prefix = [tie, "--pdeathsig=KILL", "--", *limits] if tie else limits
-    cgroup, why = _make_cgroup(spec, spec.max_procs)
+    cgroup, why = _make_cgroup(spec, overhead=0)
     try:
         popen = subprocess.Popen([*prefix, *argv], env=env, stdin=subprocess.DEVNULL, stdout=out_fd, stderr=out_fd,
                                  pass_fds=pass_fds, cwd=scratch, start_new_session=True,
@@ -836,13 +522,13 @@ def _launch_process(argv: list[str], spec: SandboxSpec, env: dict[str, str], pas
         # no gate here: the command is still exec'ing its interpreter, and whatever it forked
         # meanwhile is found by the descendant walk and moved too
         try:
-            cgroup.add(_descendants(popen.pid))
+            cgroup.add(descendants(popen.pid))
         except OSError as exc:
             popen.kill()
             popen.wait()
             cgroup.remove()
             raise InfrastructureError("sandbox", f"cannot move the contestant into its cgroup: {exc}") from exc
-    top = _stat(popen.pid)
+    top = read_stat(popen.pid)
     box = Sandboxed(spec, popen, scratch if own_scratch else None, marker, init=None, top=top, cgroup=cgroup,
                     describe={"tool": "process group (no namespace, same uid)", "uid": os.getuid(),
                               "host_uid": os.getuid(), **_budget_method(cgroup, True, why)})
@@ -857,7 +543,7 @@ class Sandboxed:
     """A running sandbox: its processes, its budget watcher, and how to end it."""
 
     def __init__(self, spec: SandboxSpec, popen: subprocess.Popen[bytes], own_scratch: Path | None, marker: str, *,
-                 init: _Proc | None, top: _Proc | None, cgroup: _Cgroup | None, describe: dict[str, Any]) -> None:
+                 init: Proc | None, top: Proc | None, cgroup: Cgroup | None, describe: dict[str, Any]) -> None:
         self.mode = spec.mode
         self.spec = spec
         self._popen = popen
@@ -867,7 +553,7 @@ class Sandboxed:
         self._top = top  # the process running argv
         self._cgroup = cgroup
         self.pid = top.pid if top is not None else (init.pid if init is not None else popen.pid)
-        self._known: dict[int, _Proc] = {}
+        self._known: dict[int, Proc] = {}
         self._lock = threading.Lock()  # the watcher's measurements
         self._kill_lock = threading.RLock()  # one ending at a time; waiters see it finished
         self._reason: str | None = None
@@ -889,34 +575,34 @@ class Sandboxed:
 
     # processes ---------------------------------------------------------------------------
 
-    def _members(self, full_scan: bool = False) -> list[_Proc]:
+    def _members(self, full_scan: bool = False) -> list[Proc]:
         """Every live process of the sandbox the launcher can find (bwrap: the
         namespace's pid 1 and all its descendants, which is the namespace)."""
         if self._init is not None:
-            if not _alive(self._init):
+            if not alive(self._init):
                 return []
-            return [p for pid in _descendants(self._init.pid) if (p := _stat(pid)) and p.state not in ("Z", "X")]
-        in_cgroup = [p for pid in self._cgroup.pids() if (p := _stat(pid))] if self._cgroup else []
-        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) + in_cgroup if _alive(p)]
-        found: dict[int, _Proc] = {}
+            return [p for pid in descendants(self._init.pid) if (p := read_stat(pid)) and p.state not in ("Z", "X")]
+        in_cgroup = [p for pid in self._cgroup.pids() if (p := read_stat(pid))] if self._cgroup else []
+        roots = [p for p in ([self._top] if self._top else []) + list(self._known.values()) + in_cgroup if alive(p)]
+        found: dict[int, Proc] = {}
         for root in roots:
-            for pid in _descendants(root.pid):
-                if pid not in found and (p := _stat(pid)) and p.state not in ("Z", "X"):
+            for pid in descendants(root.pid):
+                if pid not in found and (p := read_stat(pid)) and p.state not in ("Z", "X"):
                     found[pid] = p
         if full_scan and self._top is not None:
             group = {self._top.pgrp, self._top.session} - {os.getpgrp(), os.getsid(0)}  # never the launcher's
-            for pid in _all_pids():
+            for pid in all_pids():
                 if pid in found or pid == os.getpid():
                     continue
-                p = _stat(pid)
+                p = read_stat(pid)
                 if p is None or p.state in ("Z", "X"):
                     continue
-                if p.pgrp in group or p.session in group or _has_marker(pid, self._marker):
-                    found.update({q: s for q in _descendants(pid) if (s := _stat(q)) and s.state not in ("Z", "X")})
+                if p.pgrp in group or p.session in group or has_marker(pid, self._marker):
+                    found.update({q: s for q in descendants(pid) if (s := read_stat(q)) and s.state not in ("Z", "X")})
         self._known = {pid: p for pid, p in found.items()}
         return list(found.values())
 
-    def _sandbox_tasks(self, members: list[_Proc]) -> int:
+    def _sandbox_tasks(self, members: list[Proc]) -> int:
         """Tasks counted against ``max_procs`` (bwrap's reaper excluded)."""
         init = self._init.pid if self._init is not None else None
         return sum(p.threads for p in members if p.pid != init)
@@ -933,11 +619,11 @@ class Sandboxed:
             used += (st.f_blocks - st.f_bfree) * st.f_frsize
         return used
 
-    def _measure(self, full_scan: bool = False) -> tuple[list[_Proc], int]:
+    def _measure(self, full_scan: bool = False) -> tuple[list[Proc], int]:
         members = self._members(full_scan)
         total = sum(p.rss_bytes for p in members) + self._tmpfs_bytes()
         if total > self.spec.memory_bytes:  # RSS counts shared pages in every process: confirm with PSS
-            total = sum(_pss_bytes(p.pid) for p in members) + self._tmpfs_bytes()
+            total = sum(pss_bytes(p.pid) for p in members) + self._tmpfs_bytes()
         return members, total
 
     # the watcher -------------------------------------------------------------------------
@@ -962,7 +648,7 @@ class Sandboxed:
             tasks = self._sandbox_tasks(members)
             self._memory, self._tasks = total, tasks
             self._peak = max(self._peak, total)
-            reason = self._cgroup.over_budget(self.spec) if self._cgroup else None
+            reason = self._cgroup.over_budget() if self._cgroup else None
             if reason is not None:
                 pass
             elif total > self.spec.memory_bytes:
@@ -1011,9 +697,9 @@ class Sandboxed:
         every other process of the namespace (it waits for them before pid 1 exits)."""
         assert self._init is not None
         deadline = time.monotonic() + 10.0
-        while _alive(self._init) and time.monotonic() < deadline:
+        while alive(self._init) and time.monotonic() < deadline:
             time.sleep(0.001)
-        if _alive(self._init):
+        if alive(self._init):
             raise InfrastructureError("sandbox", f"the sandbox's pid 1 ({self._init.pid}) survived SIGKILL")
 
     def kill(self) -> None:
@@ -1024,8 +710,8 @@ class Sandboxed:
             if self._cgroup is not None:
                 self._cgroup.kill()
             if self._init is not None:
-                _kill(self._init.pid)  # the kernel kills the rest of the namespace
-                _kill(self._popen.pid)
+                sigkill(self._init.pid)  # the kernel kills the rest of the namespace
+                sigkill(self._popen.pid)
                 self._popen.wait()
                 self._await_namespace_end()
             else:
@@ -1047,13 +733,13 @@ class Sandboxed:
                 if not others:
                     return
                 for p in others:
-                    _kill(p.pid)
+                    sigkill(p.pid)
                 time.sleep(0.001)
             self.kill()
         elif not self._kill_process_members(keep=self._top):
             self.kill()
 
-    def _kill_process_members(self, keep: _Proc | None) -> bool:
+    def _kill_process_members(self, keep: Proc | None) -> bool:
         """Process mode: SIGKILL the group and every process found, until none is
         found twice in a row.  True when only ``keep`` (if any) is left."""
         quiet = 0
@@ -1066,7 +752,7 @@ class Sandboxed:
             others = [p for p in self._members(full_scan=True)
                       if keep is None or p.pid != keep.pid]
             for p in others:
-                _kill(p.pid)
+                sigkill(p.pid)
             quiet = 0 if others else quiet + 1
             if quiet >= 2:
                 return True
