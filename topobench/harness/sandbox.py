@@ -595,8 +595,8 @@ class Sandboxed:
                 if pid in found or pid == os.getpid():
                     continue
                 p = read_stat(pid)
-                if p is None or p.state in ("Z", "X"):
-                    continue
+                if p is None or p.state in ("Z", "X") or p.start < self._top.start:
+                    continue  # gone, or older than the sandbox: not one of its processes
                 if p.pgrp in group or p.session in group or has_marker(pid, self._marker):
                     found.update({q: s for q in descendants(pid) if (s := read_stat(q)) and s.state not in ("Z", "X")})
         self._known = {pid: p for pid, p in found.items()}
