@@ -496,6 +496,20 @@ def test_output_of_every_process_lands_in_output_path(tmp_path: Path, mode: str)
     assert {"from the command", "from a forked child", "from a shell", "to stderr"} <= lines
 
 
+@pytest.mark.parametrize("mode", MODES)
+def test_output_stops_at_the_file_size_limit(tmp_path: Path, mode: str) -> None:
+    """A printing loop cannot fill the disk: writing past ``file_mb`` fails
+    (Python ignores SIGXFSZ, so it sees EFBIG and exits 120 when it cannot
+    flush its output)."""
+    require(mode)
+    token = f"sbx-{uuid.uuid4().hex}"
+    out = tmp_path / "out"
+    box = sandbox.launch([sys.executable, "-c", "import sys\nwhile True: sys.stdout.write('x' * 65536)", token],
+                         SandboxSpec(mode, memory_mb=300, file_mb=1), env={}, output_path=str(out))
+    assert box.wait(30) == 120
+    assert out.stat().st_size == 1024 * 1024
+
+
 def test_bwrap_loads_the_primed_numba_cache(tmp_path: Path) -> None:
     """The kernels run inside the read-only sandbox from a copy of the cache
     primed outside (numba refuses a read-only cache folder)."""
