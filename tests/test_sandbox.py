@@ -380,7 +380,10 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
 
 def test_bwrap_binds_back_the_pythonpath_and_ro_paths_under_hidden_folders(tmp_path: Path) -> None:
     """A plugin pip-installed with ``--target`` under /tmp (as the tests do) and
-    a data folder named in ``ro_paths`` are readable, and only readable."""
+    a data folder named in ``ro_paths`` are readable, and only readable; a
+    scratch folder inside the data folder is still writable.  (A folder bound
+    back keeps its permissions: pytest's 0700 ``tmp_path`` itself would be
+    closed to the sandbox uid.)"""
     require("bwrap")
     lib, data = tmp_path / "lib", tmp_path / "data"
     lib.mkdir()
@@ -395,13 +398,16 @@ def test_bwrap_binds_back_the_pythonpath_and_ro_paths_under_hidden_folders(tmp_p
         open(sys.argv[2], "a")
     except OSError as exc:
         print(exc.strerror.replace(" ", "-"), flush=True)
+    open("in-scratch", "w").write("ok")
+    print("scratch-ok", flush=True)
     """
     token = f"sbx-{uuid.uuid4().hex}"
     box = sandbox.launch([sys.executable, "-c", textwrap.dedent(code), token, str(data / "table.txt")],
                          SandboxSpec("bwrap", memory_mb=300), env={"PYTHONPATH": str(lib)},
-                         output_path=str(tmp_path / "out"), scratch=str(tmp_path / "scratch"), ro_paths=(str(data),))
+                         output_path=str(tmp_path / "out"), scratch=str(data / "scratch"),  # inside a read-only one
+                         ro_paths=(str(data),))
     assert box.wait(30) == 0, (tmp_path / "out").read_text()
-    assert (tmp_path / "out").read_text().split() == ["42", "7", "Read-only-file-system"]
+    assert (tmp_path / "out").read_text().split() == ["42", "7", "Read-only-file-system", "scratch-ok"]
 
 
 def test_process_mode_writes_in_its_scratch_folder(tmp_path: Path) -> None:

@@ -107,6 +107,7 @@ AS_HEADROOM_MB = 1024
 #: finds daemons that left its session)
 MARKER_ENV = "TOPOBENCH_SANDBOX_ID"
 
+
 @dataclass(frozen=True)
 class SandboxSpec:
     """What a sandbox is and how much it may use.
@@ -322,6 +323,8 @@ def _bind_back(hidden: list[str], needed: list[str], scratch: Path) -> list[str]
         parts = Path(path).relative_to(top).parts[:-1]
         for i in range(len(parts)):
             folder = str(Path(top, *parts[: i + 1]))
+            if any(_under(folder, b) for b in bound):
+                return  # the rest of the way is inside a folder bound back already
             if folder not in made:
                 made.add(folder)
                 out.extend(["--perms", "0755", "--dir", folder])
@@ -329,13 +332,11 @@ def _bind_back(hidden: list[str], needed: list[str], scratch: Path) -> list[str]
     for path in sorted(needed):
         if not any(_under(path, h) for h in hidden) or any(_under(path, b) for b in bound):
             continue
-        if _under(str(scratch), path):
-            continue  # the scratch folder is bound read-write below
         lead_to(path)
         out.extend(["--ro-bind", path, path])
         bound.append(path)
     lead_to(str(scratch))
-    out.extend(["--bind", str(scratch), str(scratch)])
+    out.extend(["--bind", str(scratch), str(scratch)])  # last: it may lie inside a read-only one
     return out
 
 
