@@ -26,6 +26,7 @@ import pytest
 
 from topobench.errors import InfrastructureError, OptionError
 from topobench.harness import sandbox
+from topobench.harness.cgroup2 import cgroup_parent
 from topobench.harness.sandbox import SandboxSpec
 
 MODES = ["bwrap", "process"]
@@ -137,7 +138,7 @@ def test_describe_names_the_mode_and_budget_method(tmp_path: Path, mode: str) ->
         assert run.box.wait(20) == 0
         info = run.box.describe()
     assert info["mode"] == mode and info["memory_mb"] == 600 and info["max_procs"] == 64
-    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if sandbox._cgroup_parent()[0] else "rlimits+watcher")
+    assert info["budget"] == ("cgroup-v2+rlimits+watcher" if cgroup_parent()[0] else "rlimits+watcher")
     if mode == "bwrap":
         assert info["tool"].startswith("bubblewrap ") and info["uid"] != 0 and info["host_uid"] != 0
         assert info["numba_cache"] == "primed"
@@ -211,7 +212,8 @@ def test_kill_leaves_no_setsid_or_double_forked_survivor(tmp_path: Path, mode: s
     require(mode)
     run = Run(tmp_path, mode, ESCAPERS)
     run.wait_for("spawned")
-    assert len(pids_with(run.token, programs_only=True)) == 3  # the program, the setsid child, the daemon
+    # the program, the setsid child, the daemon (once its parent has exited)
+    eventually(lambda: len(pids_with(run.token, programs_only=True)) == 3)
     run.box.kill()
     assert pids_with(run.token) == []
     assert run.box.poll() is not None
@@ -376,6 +378,38 @@ def test_bwrap_hides_processes_network_and_filesystem(tmp_path: Path) -> None:
     assert (tmp_path / "scratch" / "scratch-file").read_text() == "ok"
 
 
+def test_bwrap_binds_back_the_pythonpath_and_ro_paths_under_hidden_folders(tmp_path: Path) -> None:
+    """A plugin pip-installed with ``--target`` under /tmp (as the tests do) and
+    a data folder named in ``ro_paths`` are readable, and only readable; a
+    scratch folder inside the data folder is still writable.  (A folder bound
+    back keeps its permissions: pytest's 0700 ``tmp_path`` itself would be
+    closed to the sandbox uid.)"""
+    require("bwrap")
+    lib, data = tmp_path / "lib", tmp_path / "data"
+    lib.mkdir()
+    data.mkdir()
+    (lib / "tb_sbx_probe.py").write_text("VALUE = 42\n")
+    (data / "table.txt").write_text("7\n")
+    (data / "table.txt").chmod(0o666)  # writable by anyone: only the read-only bind stops the write
+    code = """
+    import sys, tb_sbx_probe
+    print(tb_sbx_probe.VALUE, open(sys.argv[2]).read().strip(), flush=True)
+    try:
+        open(sys.argv[2], "a")
+    except OSError as exc:
+        print(exc.strerror.replace(" ", "-"), flush=True)
+    open("in-scratch", "w").write("ok")
+    print("scratch-ok", flush=True)
+    """
+    token = f"sbx-{uuid.uuid4().hex}"
+    box = sandbox.launch([sys.executable, "-c", textwrap.dedent(code), token, str(data / "table.txt")],
+                         SandboxSpec("bwrap", memory_mb=300), env={"PYTHONPATH": str(lib)},
+                         output_path=str(tmp_path / "out"), scratch=str(data / "scratch"),  # inside a read-only one
+                         ro_paths=(str(data),))
+    assert box.wait(30) == 0, (tmp_path / "out").read_text()
+    assert (tmp_path / "out").read_text().split() == ["42", "7", "Read-only-file-system", "scratch-ok"]
+
+
 def test_process_mode_writes_in_its_scratch_folder(tmp_path: Path) -> None:
     with Run(tmp_path, "process", "open('scratch-file', 'w').write('ok')") as run:
         assert run.box.wait(20) == 0, run.text()
@@ -466,6 +500,20 @@ def test_output_of_every_process_lands_in_output_path(tmp_path: Path, mode: str)
         assert run.box.wait(20) == 0
         lines = set(run.text().splitlines())
     assert {"from the command", "from a forked child", "from a shell", "to stderr"} <= lines
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_output_stops_at_the_file_size_limit(tmp_path: Path, mode: str) -> None:
+    """A printing loop cannot fill the disk: writing past ``file_mb`` fails
+    (Python ignores SIGXFSZ, so it sees EFBIG and exits 120 when it cannot
+    flush its output)."""
+    require(mode)
+    token = f"sbx-{uuid.uuid4().hex}"
+    out = tmp_path / "out"
+    box = sandbox.launch([sys.executable, "-c", "import sys\nwhile True: sys.stdout.write('x' * 65536)", token],
+                         SandboxSpec(mode, memory_mb=300, file_mb=1), env={}, output_path=str(out))
+    assert box.wait(30) == 120
+    assert out.stat().st_size == 1024 * 1024
 
 
 def test_bwrap_loads_the_primed_numba_cache(tmp_path: Path) -> None:
