@@ -530,16 +530,29 @@ class Zygote:
         if self.box is not None:
             self.box.kill_others()
 
-    def end(self, conn: Contestant) -> None:
-        """Close the trial: its child and everything it started die before the next."""
+    def end(self, conn: Contestant) -> TrialFault | None:
+        """Close the trial: its child and everything it started die before the next.
+
+        A fault when the zygote did not report the child's end: it is gone, which
+        only the trial itself can have caused — its memory took the sandbox over
+        budget (``oom``), or its processes killed their own group (``error``).
+        The fault replaces the whole result: how far the walk got before the
+        sandbox's teardown reached it is a race, and records must not depend on one.
+        """
         conn.sock.close()
-        if self._child_exit(2.0) is None and self.alive:
+        reported = self._child_exit(2.0) is not None
+        if not reported and self.alive:
             self.kill_trial()
-            if self._child_exit(5.0) is None:
-                self.close()
-                return
-        if self.alive:
-            self.kill_trial()
+            reported = self._child_exit(5.0) is not None
+        if reported:
+            if self.alive:
+                self.kill_trial()
+            return None
+        budget = self.box.over_budget() if self.box is not None else None
+        self.close()
+        if budget:
+            return TrialFault("oom", f"the contestant exceeded its budget: {budget}")
+        return TrialFault("error", "the contestant's processes were killed during the trial (its own zygote died)")
 
     def close(self) -> None:
         box, self.box = getattr(self, "box", None), None
@@ -664,8 +677,12 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
             done.append(Refereed(outcome, final.stats.peak_rss or None if final is not None else None, None,
                                  final.stats if final is not None else None, conn.exc))
     finally:
-        zygote.end(conn)
+        tail = zygote.tail(offset)
+        broken = zygote.end(conn)
     for r in done:
+        if broken is not None:
+            r.outcome.result = TrialResult(status=broken.status, reason=str(broken))
+            r.peak_rss = None
         if r.outcome.result.status not in ("ok", "exhausted"):
-            r.stderr_tail = zygote.tail(offset)
+            r.stderr_tail = tail
     return done
