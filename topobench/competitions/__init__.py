@@ -1,18 +1,23 @@
 """Competitions: versioned pydantic files shipped in the package.
 
-A competition names its tracks; each track runs every registered entry of
-one kind against fixed suites, with everything else held fixed:
+A competition names its tracks; each track runs the entries it lists
+(``entries``) of one kind against fixed suites, with everything else held fixed:
 
-* ``strategies`` — every registered strategy with the reference manager;
-* ``managers`` — every registered manager (default options) with one strategy
+* ``strategies`` — the listed strategies with the reference manager;
+* ``managers`` — the listed managers (default options) with one strategy
   (LBE p = 0.99); memory matters most here;
-* ``halting`` — every strategy under a ``halt`` stop rule, scored only when it
-  halts before the cap.
+* ``halting`` — the listed strategies under a ``halt`` stop rule, scored only
+  when they halt before the cap.
 
 ``rank_by`` is the measure the board ranks by (see :mod:`topobench.leaderboard`):
 ``solved``, the paper's, or ``top_equivalent``, which stays meaningful on worlds
 a smaller map explains exactly.  It changes no trial, so it is not part of a
 record's key.
+
+Entries are explicit: installing a package enrols nothing.  A track without
+``entries`` runs the built-in entries of its kind; ``compete --entry NAME``
+runs the named entries instead and ``--all-installed`` every installed one
+(the plugin author's local loop).
 
 Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
 Trial seeds are common to all entries of a track (common random numbers): the
@@ -69,6 +74,9 @@ class Track(BaseModel):
     stop: str = "cover:20000"
     features: FeatureSettings | None = None
     exclude: list[Name] = Field(default_factory=list, description="entry names left out of this track")
+    entries: list[Name] | None = Field(None, description="the entries this track runs (strategies, or managers in "
+                                       "the managers track); null: the built-in ones, never an installed plugin "
+                                       "unless named here, by --entry or by --all-installed")
 
     @field_validator("stop")
     @classmethod
@@ -83,6 +91,7 @@ class Track(BaseModel):
     def _no_repeats(self) -> "Track":
         _unique([p.suite for p in self.suites], "suite")
         _unique(self.exclude, "excluded entry")
+        _unique(self.entries or [], "entry")
         return self
 
 
@@ -97,6 +106,8 @@ class Competition(BaseModel):
     description: str = Field(max_length=10_000)
     seed: int = Field(ge=0, le=MAX_SEED)
     time_limit_s: float = Field(120.0, gt=0, le=MAX_TIME_LIMIT_S)
+    step_time_limit_s: float | None = Field(None, gt=0, le=MAX_TIME_LIMIT_S, description="wall time per step (the "
+                                            "referee waits no longer for one action); null: the trial's limit")
     memory_mb: int = Field(2048, ge=64, le=MAX_MEMORY_MB)
     rank_by: Literal["solved", "top_equivalent"] = Field(
         "solved", description="the measure the board ranks by: solved (the truth held, the paper's) or "
@@ -153,6 +164,9 @@ class Task(BaseModel):
     ident: dict[str, Any]
     spec: TrialSpec
     kind: str | None = None
+    #: the plugins (entry point names) whose code the trial's contestant loads, with
+    #: the content hash each must have on the machine that runs it
+    plugins: dict[str, str] = {}
 
 
 __all__ = ["Competition", "SuitePlan", "Task", "Track", "load_competition", "shipped_names", "trial_seed"]

@@ -35,6 +35,10 @@ class EntryCatalog(Protocol):
         """The registered names of ``kind`` (``strategy``, ``manager``, ``suite``), sorted."""
         ...
 
+    def builtin_names(self, kind: str) -> list[str]:
+        """The names of ``kind`` that topobench itself ships, sorted."""
+        ...
+
     def suite_size(self, name: str) -> int:
         """How many worlds suite ``name`` holds."""
         ...
@@ -53,6 +57,11 @@ class RegistryCatalog:
 
     def names(self, kind: str) -> list[str]:
         return list(self.reg.names(kind))
+
+    def builtin_names(self, kind: str) -> list[str]:
+        from ..plugins import BUILTIN
+
+        return [n for n in self.reg.names(kind) if self.reg.get(kind, n).plugin == BUILTIN]
 
     def suite_size(self, name: str) -> int:
         return len(self.reg.get("suite", name).create())
@@ -73,15 +82,30 @@ def track_kind(track: Track) -> str:
     return "manager" if track.name == "managers" else "strategy"
 
 
-def resolve_entries(comp: Competition, catalog: EntryCatalog) -> dict[str, list[str]]:
-    """Track name -> the entry names it runs: every registered entry of the
-    track's kind but the excluded ones (each of which must exist)."""
+def resolve_entries(comp: Competition, catalog: EntryCatalog, entries: list[str] | None = None,
+                    all_installed: bool = False) -> dict[str, list[str]]:
+    """Track name -> the entry names it runs: ``entries`` (``--entry``) of the
+    track's kind when given, else every installed entry with ``all_installed``,
+    else the track's own ``entries`` list, else the built-in entries of its kind
+    — never a plugin nobody named.  Excluded names are left out; every excluded
+    or listed name must exist."""
     out = {}
     for track in comp.tracks:
         kind = track_kind(track)
+        where = f"competition {comp.name!r}, track {track.name!r}"
         for name in track.exclude:
-            _known(catalog, kind, name, f"competition {comp.name!r}, track {track.name!r}, exclude")
-        out[track.name] = [n for n in catalog.names(kind) if n not in track.exclude]
+            _known(catalog, kind, name, f"{where}, exclude")
+        for name in track.entries or []:
+            _known(catalog, kind, name, f"{where}, entries")
+        if entries:
+            names = [n for n in entries if n in catalog.names(kind)]
+        elif all_installed:
+            names = catalog.names(kind)
+        elif track.entries is not None:
+            names = list(track.entries)
+        else:
+            names = catalog.builtin_names(kind)
+        out[track.name] = [n for n in names if n not in track.exclude]
     return out
 
 
@@ -105,7 +129,7 @@ def _check_track(comp: Competition, track: Track, catalog: EntryCatalog) -> int:
 
 
 def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str] | None = None,
-                      entries: list[str] | None = None) -> int:
+                      entries: list[str] | None = None, all_installed: bool = False) -> int:
     """Resolve and validate everything ``comp`` names, restricted to ``tracks``
     and ``entries`` when given (``--track``, ``--entry``; each must name something
     that would run).  Returns the number of trials; raises :class:`OptionError`."""
@@ -114,17 +138,18 @@ def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str
         if name not in known_tracks:
             raise OptionError(f"--track {clip(name)}: competition {comp.name!r} has tracks {', '.join(known_tracks)}")
     chosen = [t for t in comp.tracks if not tracks or t.name in tracks]
-    by_track = resolve_entries(comp, catalog)
-    running = {n for t in chosen for n in by_track[t.name]}
+    by_track = resolve_entries(comp, catalog, entries, all_installed)
+    kinds = sorted({track_kind(t) for t in chosen})
     for name in entries or []:
-        if name not in running:
+        if not any(name in catalog.names(k) for k in kinds):
             run = ", ".join(t.name for t in chosen)
-            raise OptionError(f"--entry {clip(name)} is not an entry of the tracks run ({run}); "
-                              f"their entries: {', '.join(sorted(running)) or '(none)'}")
+            installed = sorted({n for k in kinds for n in catalog.names(k)})
+            raise OptionError(f"--entry {clip(name)} is not an installed {' or '.join(kinds)} of the tracks run "
+                              f"({run}); installed: {', '.join(installed) or '(none)'}")
     total = 0
     for track in chosen:
         runs = _check_track(comp, track, catalog)
-        total += runs * len([n for n in by_track[track.name] if not entries or n in entries])
+        total += runs * len(by_track[track.name])
     if total > MAX_TRIALS:
         raise OptionError(f"competition {comp.name!r} plans {total} trials, over the limit of {MAX_TRIALS} "
                           "(MAX_TRIALS); lower worlds or repeats")

@@ -24,11 +24,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .. import leaderboard
 from ..competitions import Competition, Task
-from ..competitions.validate import RegistryCatalog, check_competition
+from ..competitions.validate import check_competition
 from ..errors import OptionError
 from ..paths import check_output_dir, check_output_file, same_file
-from ..plugins import Registry
+from .catalog import Catalog, CatalogEntries, referee_registry
 from .executors import check_executor, run_tasks
+from .referee import ContestantPool
 from .isolation import Limits
 from .plan import plan
 from .store import CompetitionRecord, ResultsStore
@@ -118,14 +119,15 @@ def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
     return {"key": task.key, **task.ident, "result": result}
 
 
-def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | None, console: Console,
+def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None, console: Console,
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
-            record: RecordPlan | None = None) -> CompeteOutcome:
+            record: RecordPlan | None = None, all_installed: bool = False, sandbox: str = "auto") -> CompeteOutcome:
     check_executor(executor)
-    check_competition(comp, RegistryCatalog(reg), tracks, entries)
+    check_competition(comp, CatalogEntries(cat), tracks, entries, all_installed)
     check_outputs(comp, results, out_dir, record)
-    tasks = plan(comp, reg, tracks, entries)
+    tasks = plan(comp, cat, tracks, entries, all_installed)
+    reg = referee_registry(cat)
     store = ResultsStore(results, model=CompetitionRecord)
     refuse_foreign(store, comp)
     torn = store.drop_torn_line()
@@ -133,21 +135,26 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
         console.print(f"note: dropped the torn last line {torn} of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]
     skipped = len(tasks) - len(todo)
-    limits = Limits(comp.time_limit_s, comp.memory_mb)
+    limits = Limits(comp.time_limit_s, comp.memory_mb, step_limit_s=comp.step_time_limit_s, sandbox=sandbox)
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
     recordings = record.upfront(todo) if record else {}
-    if todo:
-        failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings)
-    if record is not None and record.mode == "failed":
-        bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
-        if bad:
-            console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
-            for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad}):
-                pass
+    with ContestantPool(limits.sandbox, limits.memory_mb) as boxes:
+        if todo:
+            failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg,
+                                       boxes)
+        if record is not None and record.mode == "failed":
+            bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
+            if bad:
+                console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
+                for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad},
+                                   reg, boxes):
+                    pass
+        sandbox_used = boxes.describe()
     env = leaderboard.environment()
-    descriptions = reg.descriptions()
+    env["sandbox"] = sandbox_used  # provenance: how the contestants were confined
+    descriptions = {e.name: e.description for e in cat.all() if e.kind != "suite"}
     mp = meta_path(results)
     try:
         mp.parent.mkdir(parents=True, exist_ok=True)
@@ -186,12 +193,13 @@ def refuse_foreign(store: ResultsStore, comp: Competition) -> None:
 
 
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
-                      workers: int | None, scheduler: str | None, recordings: dict[str, Any]) -> int:
+                      workers: int | None, scheduler: str | None, recordings: dict[str, Any], reg: Any = None,
+                      contestants: ContestantPool | None = None) -> int:
     """Run ``todo``, appending each result to ``store`` as it arrives, with progress
     on ``console``; returns how many failed (also used by ``reproduce``)."""
     failed = 0
     t0 = time.monotonic()
-    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg, contestants)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

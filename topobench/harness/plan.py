@@ -2,9 +2,14 @@
 
 A record's key is the sha256 of its canonical identity: competition name and
 version, track, suite name, version and content hash, world index and repeat,
-the entry (name, plugin, plugin version) and every setting of the trial
-(strategy and manager with options, stop rule, features, seed).  Change any of
-them — a new plugin release, a re-generated suite — and the trial is new.
+the entry (name, plugin, plugin version, distribution and the content hash
+of its installed files), the content hash of every distribution whose code the
+trial runs (the entry's, its fixed counterpart's, topobench's own: harness and
+scorer), and every setting of the trial (strategy and manager with options,
+stop rule, features, seed).  Change any of them — a new plugin release, an
+edited plugin file, a re-generated suite — and the trial is new, so changed
+code never reuses stale results.  The hashes come from the catalog
+(:mod:`.catalog`), read from the files on disk, never from plugin code.
 """
 
 from __future__ import annotations
@@ -14,8 +19,9 @@ import json
 from typing import Any
 
 from ..competitions import Competition, Task, trial_seed
-from ..competitions.validate import RegistryCatalog, resolve_entries, track_kind
-from ..plugins import Registry
+from ..competitions.validate import resolve_entries, track_kind
+from ..plugins import BUILTIN
+from .catalog import Catalog, CatalogEntries, referee_registry
 from ..protocols import TrialSpec
 
 
@@ -23,16 +29,36 @@ def _key(ident: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
-         entries: list[str] | None = None) -> list[Task]:
+def validation_requests(comp: Competition) -> list[tuple[str, str, dict[str, Any]]]:
+    """The option dicts a plan will use, for the plugins' discovery to validate."""
+    out: list[tuple[str, str, dict[str, Any]]] = []
+    for track in comp.tracks:
+        if track.name == "managers":
+            out.append(("strategy", track.strategy, dict(track.strategy_options)))
+        else:
+            out.append(("manager", track.manager, dict(track.manager_options)))
+    return out
+
+
+def plan(comp: Competition, cat: Catalog, tracks: list[str] | None = None,
+         entries: list[str] | None = None, all_installed: bool = False) -> list[Task]:
+    """The trials of ``comp`` (restricted to ``tracks`` and ``entries``), each keyed
+    by its identity; the entries resolved as
+    :func:`~topobench.competitions.validate.resolve_entries` says."""
+    reg = referee_registry(cat)
     tasks: list[Task] = []
-    by_track = resolve_entries(comp, RegistryCatalog(reg))
+    by_track = resolve_entries(comp, CatalogEntries(cat), entries, all_installed)
     for track in comp.tracks:
         if tracks and track.name not in tracks:
             continue
-        chosen = [reg.get(track_kind(track), n) for n in by_track[track.name]]
-        if entries:
-            chosen = [e for e in chosen if e.name in entries]
+        chosen = [cat.get(track_kind(track), n) for n in by_track[track.name]]
+        fixed_kind = "strategy" if track.name == "managers" else "manager"
+        fixed_name = track.strategy if fixed_kind == "strategy" else track.manager
+        fixed_opts = dict(track.strategy_options if fixed_kind == "strategy" else track.manager_options)
+        fixed = cat.get(fixed_kind, fixed_name)
+        cat.check_options(fixed_kind, fixed_name, fixed_opts)
+        for e in chosen:
+            cat.check_options(e.kind, e.name, {})
         for sp in track.suites:
             suite = reg.get("suite", sp.suite).create()
             count = len(suite) if sp.worlds is None else min(sp.worlds, len(suite))
@@ -42,15 +68,18 @@ def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
                     for e in chosen:
                         if e.kind == "strategy":
                             s_name, s_opts = e.name, {}
-                            m_name, m_opts = track.manager, dict(track.manager_options)
+                            m_name, m_opts = track.manager, fixed_opts
                         else:
-                            s_name, s_opts = track.strategy, dict(track.strategy_options)
+                            s_name, s_opts = track.strategy, fixed_opts
                             m_name, m_opts = e.name, {}
+                        plugins = cat.plugins_for(s_name, m_name)
                         ident = {
                             "competition": comp.name, "competition_version": comp.version, "track": track.name,
                             "suite": sp.suite, "suite_version": suite.version, "suite_hash": suite.sha256,
                             "world": i, "repeat": rep, "entry": e.name, "plugin": e.plugin,
-                            "plugin_version": e.version, "strategy": s_name, "strategy_options": s_opts,
+                            "plugin_version": e.version, "distribution": e.dist.name, "content_hash": e.dist.content_hash,
+                            "code": {d.name: d.content_hash for d in (e.dist, fixed.dist, cat.dists[BUILTIN])},
+                            "strategy": s_name, "strategy_options": s_opts,
                             "manager": m_name, "manager_options": m_opts, "stop": track.stop,
                             "features": None if track.features is None else track.features.model_dump(),
                             "seed": seed,
@@ -58,5 +87,6 @@ def plan(comp: Competition, reg: Registry, tracks: list[str] | None = None,
                         spec = TrialSpec(world=f"{sp.suite}:{i}", strategy=s_name, strategy_options=s_opts,
                                          manager=m_name, manager_options=m_opts, stop=track.stop,
                                          features=track.features, seed=seed)
-                        tasks.append(Task(key=_key(ident), ident=ident, spec=spec))
+                        tasks.append(Task(key=_key(ident), ident=ident, spec=spec,
+                                          plugins=cat.fingerprints(plugins)))
     return tasks
