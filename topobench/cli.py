@@ -3,7 +3,10 @@
 Every command has ``--help``; every command that reports has ``--json``
 printing one JSON document on stdout.  A :class:`~topobench.errors.TopobenchError`
 (bad file, unknown name or option, out-of-range value) is printed as
-``topobench: error: <message>`` on stderr with exit status 2; plugins that
+``topobench: error: <message>`` on stderr with exit status 2; an
+:class:`~topobench.errors.InfrastructureError` (a preload or sandbox that cannot
+start, a lost worker or scheduler, a full disk: nothing the input or an entry
+did) as ``topobench: error: <kind>: <message>`` with exit status 3; plugins that
 failed to load are reported once each as warnings on stderr.
 """
 
@@ -18,7 +21,7 @@ import typer
 from rich.console import Console
 
 from . import __version__
-from .errors import OptionError, TopobenchError
+from .errors import InfrastructureError, OptionError, TopobenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Exploration strategies for pure topological mapping, in competition.")
@@ -292,6 +295,9 @@ def reproduce(
 def main() -> None:
     try:
         app(standalone_mode=True)
+    except InfrastructureError as exc:
+        err.print(f"topobench: error: {exc.kind}: {exc}", markup=False, highlight=False)
+        sys.exit(3)
     except TopobenchError as exc:
         err.print(f"topobench: error: {exc}", markup=False, highlight=False)
         sys.exit(2)

@@ -96,7 +96,13 @@ def compete(comp: Competition, reg: Registry, results: Path, out_dir: Path | Non
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
             record: RecordPlan | None = None) -> CompeteOutcome:
     tasks = plan(comp, reg, tracks, entries)
-    store = ResultsStore(results)
+    with ResultsStore(results, lock=True) as store:
+        return _compete(comp, tasks, store, results, out_dir, console, executor, workers, scheduler, force, record)
+
+
+def _compete(comp: Competition, tasks: list[Task], store: ResultsStore, results: Path, out_dir: Path | None,
+             console: Console, executor: str, workers: int | None, scheduler: str | None, force: bool,
+             record: RecordPlan | None) -> CompeteOutcome:
     if store.dropped_torn_line:
         console.print(f"note: dropped a torn last line of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]

@@ -22,12 +22,12 @@ def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Con
                    workers: int | None = None, scheduler: str | None = None) -> list[dict[str, Any]]:
     """Run what the store lacks; return this experiment's records (resumable)."""
     tasks = tasks_of(exp, quick)
-    store = ResultsStore(results_dir / f"{exp.name}{'-quick' if quick else ''}.jsonl")
-    todo = [t for t in tasks if t.key not in store]
-    console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
-    if todo:
-        run_with_progress(todo, store, LIMITS, console, executor, workers, scheduler, {})
-    return [rec for t in tasks if (rec := store.get(t.key)) is not None]
+    with ResultsStore(results_dir / f"{exp.name}{'-quick' if quick else ''}.jsonl", lock=True) as store:
+        todo = [t for t in tasks if t.key not in store]
+        console.print(f"{exp.name}: {len(tasks)} trials, {len(tasks) - len(todo)} already done, running {len(todo)}")
+        if todo:
+            run_with_progress(todo, store, LIMITS, console, executor, workers, scheduler, {})
+        return [rec for t in tasks if (rec := store.get(t.key)) is not None]
 
 
 def _aggregate(name: str, results: list[dict[str, Any]]) -> dict[str, Any]:

@@ -1,0 +1,105 @@
+"""Infrastructure faults are never results: the results file's lock, a full disk."""
+
+from __future__ import annotations
+
+import errno
+import hashlib
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from topobench.errors import InfrastructureError, TopobenchError
+from topobench.harness.store import ResultsStore
+
+from helpers import run_cli
+
+ENV = {"TOPOBENCH_PLUGINS": ""}
+TINY = {"name": "faultcomp", "version": "1", "description": "for tests", "seed": 3, "time_limit_s": 60,
+        "memory_mb": 1024, "tracks": [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3}],
+                                       "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:2000",
+                                       "exclude": ["bfet", "bft"]}]}
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else "absent"
+
+
+def test_a_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path):
+    path = tmp_path / "r.jsonl"
+    with ResultsStore(path, lock=True) as first:
+        first.append({"key": "a", "result": {"status": "ok"}})
+        with pytest.raises(TopobenchError, match="another topobench process"):
+            ResultsStore(path, lock=True)
+        # readers never lock, so the leaderboard can read a file being written
+        assert "a" in ResultsStore(path)
+    with ResultsStore(path, lock=True) as again:  # released by close()
+        assert "a" in again
+
+
+def test_compete_on_a_locked_results_file_exits_with_one_line_and_runs_nothing(tmp_path):
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps(TINY))
+    results = tmp_path / "r.jsonl"
+    with ResultsStore(results, lock=True) as holder:
+        holder.append({"key": "x", "result": {"status": "ok"}})
+        before = _sha(results)
+        r = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
+        assert r.code == 2, r.err
+        lines = r.err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("topobench: error:") and "lock" in lines[0]
+        assert _sha(results) == before
+        assert not (tmp_path / "lb").exists()
+
+
+def test_a_full_disk_keeps_every_record_written_before_it(tmp_path, monkeypatch):
+    import topobench.harness.store as store_mod
+
+    path = tmp_path / "r.jsonl"
+    store = ResultsStore(path, lock=True)
+    store.append({"key": "a", "result": {}})
+    real_write = store_mod.os.write
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(store_mod.os, "write", full)
+    with pytest.raises(InfrastructureError) as info:
+        store.append({"key": "b", "result": {}})
+    assert info.value.kind == "disk-full" and "1 records are kept" in str(info.value)
+    monkeypatch.setattr(store_mod.os, "write", real_write)
+    store.close()
+    assert set(ResultsStore(path).records) == {"a"}
+
+
+def test_a_full_disk_during_compete_is_one_line_and_exit_3(tmp_path):
+    """The real CLI, with the store's writes failing after two records (as on a full disk)."""
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps(TINY))
+    results = tmp_path / "r.jsonl"
+    script = textwrap.dedent(f"""
+        import errno, sys
+        import topobench.harness.store as s
+        real, calls = s._write_all, []
+        def flaky(fd, data):
+            calls.append(1)
+            if len(calls) > 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            real(fd, data)
+        s._write_all = flaky
+        from topobench.cli import main
+        sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
+                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "1"]
+        main()
+    """)
+    import os
+
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, **ENV, "COLUMNS": "200"})
+    assert proc.returncode == 3, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("topobench: error: disk-full:"), proc.stderr
+    assert len(ResultsStore(results)) == 2
