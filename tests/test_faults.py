@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import os
 import hashlib
 import json
 import subprocess
@@ -103,3 +104,72 @@ def test_a_full_disk_during_compete_is_one_line_and_exit_3(tmp_path):
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("topobench: error: disk-full:"), proc.stderr
     assert len(ResultsStore(results)) == 2
+
+
+def _tasks(tmp_path):
+    from topobench.competitions import load_competition
+    from topobench.harness.plan import plan
+    from topobench.plugins import registry
+
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps(TINY))
+    return plan(load_competition(str(comp)), registry())
+
+
+def test_an_infrastructure_failure_is_retried_in_a_fresh_run_and_then_stored_once(tmp_path, monkeypatch):
+    import topobench.harness.executors as ex
+    from rich.console import Console
+
+    from topobench.harness.compete import run_with_progress
+    from topobench.harness.isolation import Limits
+
+    tasks = _tasks(tmp_path)
+    real, calls = ex.run_isolated, {}
+
+    def flaky(spec, limits, record, kind):
+        key = spec.model_dump_json()
+        calls[key] = calls.get(key, 0) + 1
+        if spec == tasks[0].spec and calls[key] <= ex.RETRIES:
+            raise InfrastructureError("worker-lost", "the worker went away")
+        return real(spec, limits, record, kind)
+
+    monkeypatch.setattr(ex, "run_isolated", flaky)
+    store = ResultsStore(tmp_path / "r.jsonl", lock=True)
+    run_with_progress(tasks, store, Limits(60, 1024), Console(file=open(os.devnull, "w")), "local", 2, None, {})
+    store.close()
+    assert calls[tasks[0].spec.model_dump_json()] == ex.RETRIES + 1 and calls[tasks[1].spec.model_dump_json()] == 1
+    lines = (tmp_path / "r.jsonl").read_text().splitlines()
+    assert len(lines) == len(tasks) == len({json.loads(x)["key"] for x in lines})
+
+
+def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_resumes(tmp_path):
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps(TINY))
+    results = tmp_path / "r.jsonl"
+    script = textwrap.dedent(f"""
+        import sys
+        import topobench.harness.executors as ex
+        from topobench.errors import InfrastructureError
+        real = ex.run_isolated
+        def broken(spec, *a):
+            if spec.world == "ci-tiny:1":
+                raise InfrastructureError("plugin-mismatch", "entry 'lbe' differs on worker w1")
+            return real(spec, *a)
+        ex.run_isolated = broken
+        from topobench.cli import main
+        sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
+                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "2"]
+        main()
+    """)
+    env = {**os.environ, **ENV, "COLUMNS": "200"}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 3, proc.stderr
+    errors = [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
+    assert errors == [f"topobench: error: plugin-mismatch: 1 trial(s) not run (not stored; rerun to resume): "
+                      "entry 'lbe' differs on worker w1"]
+    stored = [json.loads(x) for x in results.read_text().splitlines()]
+    assert len(stored) == 2 and all(r["world"] != 1 for r in stored)
+    assert not (tmp_path / "lb").exists()  # no board from an incomplete run
+    again = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
+    assert again.code == 0, again.err
+    assert "2 already in" in again.out and len(ResultsStore(results)) == 3

@@ -21,7 +21,7 @@ import typer
 from rich.console import Console
 
 from . import __version__
-from .errors import InfrastructureError, OptionError, TopobenchError
+from .errors import InfrastructureError, InfrastructureFailures, OptionError, TopobenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Exploration strategies for pure topological mapping, in competition.")
@@ -295,6 +295,10 @@ def reproduce(
 def main() -> None:
     try:
         app(standalone_mode=True)
+    except InfrastructureFailures as exc:
+        for line in exc.lines():
+            err.print(f"topobench: error: {line}", markup=False, highlight=False)
+        sys.exit(3)
     except InfrastructureError as exc:
         err.print(f"topobench: error: {exc.kind}: {exc}", markup=False, highlight=False)
         sys.exit(3)

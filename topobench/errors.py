@@ -56,3 +56,23 @@ class InfrastructureError(TopobenchError):
 
 #: the failure classes an :class:`InfrastructureError` may carry
 INFRASTRUCTURE_KINDS = ("preload", "sandbox", "worker-lost", "plugin-mismatch", "scheduler-lost", "disk-full")
+
+
+class InfrastructureFailures(TopobenchError):
+    """Trials that could not be run after their retries, for reasons outside them.
+
+    Raised once a run has stored every result it could, so nothing is lost and a
+    rerun resumes with exactly the trials listed here.  The CLI prints one line
+    per kind (:meth:`lines`) and exits with status 3.
+    """
+
+    def __init__(self, failures: "list[InfrastructureError]") -> None:
+        self.failures = failures
+        super().__init__("; ".join(self.lines()))
+
+    def lines(self) -> list[str]:
+        by_kind: dict[str, list[InfrastructureError]] = {}
+        for f in self.failures:
+            by_kind.setdefault(f.kind, []).append(f)
+        return [f"{kind}: {len(fs)} trial(s) not run (not stored; rerun to resume): {fs[0]}"
+                for kind, fs in sorted(by_kind.items())]

@@ -24,6 +24,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .. import leaderboard
 from ..competitions import Competition, Task
+from ..errors import InfrastructureError, InfrastructureFailures
 from ..plugins import Registry
 from .executors import run_tasks
 from .isolation import Limits
@@ -133,26 +134,41 @@ def _compete(comp: Competition, tasks: list[Task], store: ResultsStore, results:
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
                       workers: int | None, scheduler: str | None, recordings: dict[str, Any]) -> int:
     """Run ``todo``, appending each result to ``store`` as it arrives, with progress
-    on ``console``; returns how many failed (also used by ``reproduce``)."""
+    on ``console``; returns how many failed (also used by ``reproduce``).
+
+    A trial that still fails for a reason outside it after the executor's retries
+    (:class:`~topobench.errors.InfrastructureError`) is not stored; once every
+    other result is in, they are raised together as
+    :class:`~topobench.errors.InfrastructureFailures`."""
     failed = 0
+    unrun: list[InfrastructureError] = []
     t0 = time.monotonic()
+
+    def take(task: Task, outcome: dict[str, Any] | InfrastructureError) -> None:
+        nonlocal failed
+        if isinstance(outcome, InfrastructureError):
+            unrun.append(outcome)
+            return
+        store.append(record_of(task, outcome))
+        failed += outcome["status"] in FAILED
+
     stream = run_tasks(executor, todo, limits, workers, scheduler, recordings)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())
         with Progress(*cols, console=console, transient=False) as bar:
             job = bar.add_task("trials", total=len(todo), failed=0)
-            for task, result in stream:
-                store.append(record_of(task, result))
-                failed += result["status"] in FAILED
+            for task, outcome in stream:
+                take(task, outcome)
                 bar.update(job, advance=1, failed=failed)
     else:
         every = max(1, len(todo) // 20)
-        for k, (task, result) in enumerate(stream, 1):
-            store.append(record_of(task, result))
-            failed += result["status"] in FAILED
+        for k, (task, outcome) in enumerate(stream, 1):
+            take(task, outcome)
             if k % every == 0 or k == len(todo):
                 el = time.monotonic() - t0
                 eta = el / k * (len(todo) - k)
                 console.print(f"trials {k}/{len(todo)} done, {failed} failed, {el:.0f} s elapsed, ETA {eta:.0f} s")
+    if unrun:
+        raise InfrastructureFailures(unrun)
     return failed
