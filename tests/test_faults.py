@@ -173,3 +173,77 @@ def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_re
     again = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
     assert again.code == 0, again.err
     assert "2 already in" in again.out and len(ResultsStore(results)) == 3
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _dask_cluster(n_workers: int, env: dict[str, str]):
+    """A real scheduler and workers as separate processes (each in its own session, so a
+    test can kill one)."""
+    port = _free_port()
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env, "start_new_session": True}
+    dask = Path(sys.executable).with_name("dask")
+    sched = subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                             **quiet)
+    workers = [subprocess.Popen([str(dask), "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
+                                 "--no-dashboard"], cwd="/tmp", **quiet) for _ in range(n_workers)]
+    return f"tcp://127.0.0.1:{port}", sched, workers
+
+
+def _wait_for_lines(path: Path, n: int, proc: subprocess.Popen, limit: float = 180) -> None:
+    import time
+
+    deadline = time.time() + limit
+    while time.time() < deadline and proc.poll() is None:
+        if path.exists() and path.read_text().count("\n") >= n:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"{path} did not reach {n} lines")
+
+
+SLOWER = {**TINY, "tracks": [{**TINY["tracks"][0], "suites": [{"suite": "paper-10-1.2", "worlds": 30}],
+                              "manager_options": {"n": 100}, "stop": "cover:20000"}]}
+
+
+@pytest.mark.parametrize("victim", ["scheduler", "worker"])
+def test_losing_dask_infrastructure_is_never_a_result(tmp_path, victim):
+    """A scheduler that dies ends compete with one line and exit 3, keeping what was
+    stored; a worker that dies costs only its trial in flight, which runs again
+    elsewhere: every trial stored exactly once."""
+    import signal
+
+    pytest.importorskip("distributed")
+    env = {**os.environ, **ENV, "COLUMNS": "200"}
+    address, sched, workers = _dask_cluster(2, env)
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps(SLOWER))
+    results = tmp_path / "r.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "topobench", "compete", str(comp), "--results", str(results),
+                             "--out", str(tmp_path / "lb"), "--executor", "dask", "--scheduler", address],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        _wait_for_lines(results, 4, proc)
+        os.killpg((sched if victim == "scheduler" else workers[0]).pid, signal.SIGKILL)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        for p in (sched, *workers):
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    keys = [json.loads(x)["key"] for x in results.read_text().splitlines()]
+    assert len(keys) == len(set(keys))
+    if victim == "scheduler":
+        assert proc.returncode == 3, err
+        assert err.strip().splitlines() == [next(x for x in err.splitlines() if "scheduler-lost" in x)]
+        assert err.startswith("topobench: error: scheduler-lost:") and "Traceback" not in err
+        assert 4 <= len(keys) < 30
+    else:
+        assert proc.returncode == 0, err
+        assert len(keys) == 30

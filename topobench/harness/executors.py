@@ -16,6 +16,7 @@ isolated process, forked from a forkserver inside the Dask worker.
 
 from __future__ import annotations
 
+import logging
 import os
 import queue
 from collections.abc import Iterator, Sequence
@@ -99,9 +100,17 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
         from distributed import Client, LocalCluster
     except ImportError:
         raise OptionError("the dask executor needs the dask extra: pip install 'topobench[dask]'") from None
+    # Dask logs its own reconnect tracebacks when the scheduler goes; the loss is
+    # reported once, as an infrastructure failure, instead.
+    for name in [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise InfrastructureError("scheduler-lost", f"cannot reach the Dask scheduler at {scheduler} "
+                                      f"({type(exc).__name__})") from None
     else:
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                dashboard_address=None)
@@ -141,6 +150,12 @@ def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: di
             outcome = _dask_failure(exc)
         finally:
             f.release()
+        if isinstance(outcome, InfrastructureError) and outcome.kind == "scheduler-lost":
+            # nothing more can run: every trial still out is unrun, not retried
+            yield task, outcome
+            for _, t in pending.values():
+                yield t, outcome
+            return
         if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
             tries[task.key] += 1
             again = submit(task)
@@ -154,6 +169,8 @@ def _dask_failure(exc: BaseException) -> InfrastructureError:
     """Dask's own exceptions as infrastructure failures: a worker that died with the
     task (``KilledWorker``), a scheduler gone (cancelled futures, closed comms)."""
     name = type(exc).__name__
+    if name == "ClosedClientError":
+        return InfrastructureError("scheduler-lost", "lost the Dask scheduler (the client is closed)")
     if name == "KilledWorker":
         return InfrastructureError("worker-lost", f"a Dask worker died while running the trial ({one_line(exc)})")
     if name in ("CancelledError", "FutureCancelledError", "CommClosedError") or isinstance(exc, (OSError, TimeoutError)):
