@@ -3,7 +3,10 @@
 Every command has ``--help``; every command that reports has ``--json``
 printing one JSON document on stdout.  A :class:`~topobench.errors.TopobenchError`
 (bad file, unknown name or option, out-of-range value) is printed as
-``topobench: error: <message>`` on stderr with exit status 2; plugins that
+``topobench: error: <message>`` on stderr with exit status 2; an
+:class:`~topobench.errors.InfrastructureError` (a preload or sandbox that cannot
+start, a lost worker or scheduler, a full disk: nothing the input or an entry
+did) as ``topobench: error: <kind>: <message>`` with exit status 3; plugins that
 failed to load are reported once each as warnings on stderr.
 """
 
@@ -18,7 +21,7 @@ import typer
 from rich.console import Console
 
 from . import __version__
-from .errors import OptionError, TopobenchError
+from .errors import InfrastructureError, InfrastructureFailures, OptionError, TopobenchError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Exploration strategies for pure topological mapping, in competition.")
@@ -506,7 +509,9 @@ def _fail(message: str) -> None:
 
 
 def main() -> None:
-    """Run the app; every user error ends as one line on stderr and exit status 2.
+    """Run the app; every user error ends as one line on stderr and exit status 2,
+    an infrastructure failure (:class:`~topobench.errors.InfrastructureError`)
+    as one line per kind and exit status 3.
 
     Typer's own usage errors (``--seed -1``, ``-n 0``, an unknown option) are
     caught here too, instead of its boxed multi-line message; ``topobench``
@@ -529,6 +534,13 @@ def main() -> None:
     except typer.Abort:
         err.print("topobench: aborted", markup=False, highlight=False)
         sys.exit(130)
+    except InfrastructureFailures as exc:  # nothing the input or an entry did: exit 3
+        for line in exc.lines():
+            err.print(f"topobench: error: {line}", markup=False, highlight=False)
+        sys.exit(3)
+    except InfrastructureError as exc:
+        err.print(f"topobench: error: {exc.kind}: {' '.join(str(exc).split())}", markup=False, highlight=False)
+        sys.exit(3)
     except TopobenchError as exc:
         _fail(str(exc))
     sys.exit(code if isinstance(code, int) else 0)

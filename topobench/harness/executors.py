@@ -18,21 +18,36 @@ its first trial, checks that every plugin the trial needs is installed there
 with the client's content hash (else an
 :class:`~topobench.errors.InfrastructureError` ``plugin-mismatch``, never a
 result).
+
+A trial whose run failed for a reason outside it
+(:class:`~topobench.errors.InfrastructureError`: a contestant that could not
+start, a lost worker, a plugin missing on a worker) is retried
+:data:`RETRIES` times in a fresh run; if it still fails the error is yielded in
+place of a result and the caller stores nothing for it.  A lost Dask scheduler
+is not retried: every trial still out is reported unrun at once.  The Dask
+executor releases each future as its result is taken, so a dying worker makes
+the scheduler recompute only what was in flight.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import queue
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 from ..competitions import Task
-from ..errors import OptionError
+from ..errors import InfrastructureError, OptionError, one_line
 from .isolation import Limits, run_isolated
 from .referee import ContestantPool
 
 EXECUTORS = ("local", "dask")
+#: an infrastructure failure of a trial is retried this many times before it is reported
+RETRIES = 2
+#: a trial's result, or the infrastructure failure that remained after the retries
+Outcome = dict[str, Any] | InfrastructureError
 
 
 def default_workers() -> int:
@@ -110,18 +125,38 @@ def dask_trial(task_json: str, limits: Limits, record: Record = None) -> dict[st
 
 
 def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None,
-              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, dict[str, Any]]]:
+              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, Outcome]]:
     """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
     own = contestants is None
     boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb)
+    finished: queue.SimpleQueue[tuple[Future[dict[str, Any]], Task]] = queue.SimpleQueue()
     try:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            futs = {pool.submit(run_one, t, limits, records.get(t.key), boxes, reg): t for t in tasks}
+            live: set[Future[dict[str, Any]]] = set()
+
+            def submit(t: Task) -> None:
+                f = pool.submit(run_one, t, limits, records.get(t.key), boxes, reg)
+                live.add(f)
+                f.add_done_callback(lambda f: finished.put((f, t)))
+
+            for t in tasks:
+                submit(t)
+            tries = dict.fromkeys((t.key for t in tasks), 1)
             try:
-                for f in as_completed(futs):
-                    yield futs[f], f.result()
+                while live:
+                    done, task = finished.get()
+                    live.discard(done)
+                    try:
+                        outcome: Outcome = done.result()
+                    except InfrastructureError as exc:
+                        if tries[task.key] <= RETRIES:
+                            tries[task.key] += 1
+                            submit(task)
+                            continue
+                        outcome = exc
+                    yield task, outcome
             finally:
-                for f in futs:
+                for f in live:
                     f.cancel()
     finally:
         if own:
@@ -129,28 +164,86 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
 
 
 def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None,
-             records: dict[str, Record]) -> Iterator[tuple[Task, dict[str, Any]]]:
+             records: dict[str, Record]) -> Iterator[tuple[Task, Outcome]]:
     try:
-        from distributed import Client, LocalCluster, as_completed as dask_completed
+        from distributed import Client, LocalCluster
     except ImportError:
         raise OptionError("the dask executor needs the dask extra: pip install 'topobench[dask]'") from None
+    # Dask logs its own reconnect tracebacks when the scheduler goes; the loss is
+    # reported once, as an infrastructure failure, instead.
+    for name in [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise InfrastructureError("scheduler-lost", f"cannot reach the Dask scheduler at {scheduler} "
+                                      f"({type(exc).__name__})") from None
     else:
         cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        futs = client.map(dask_trial, [t.model_dump_json() for t in tasks], [limits] * len(tasks),
-                          [records.get(t.key) for t in tasks], pure=False)
-        index = {f.key: t for f, t in zip(futs, tasks)}
-        for f in dask_completed(futs):
-            yield index[f.key], f.result()
+        yield from _dask_stream(client, tasks, limits, records)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: dict[str, Record]
+                 ) -> Iterator[tuple[Task, Outcome]]:
+    """Results as they arrive; each future is released as soon as its result is
+    taken (the scheduler would otherwise keep every finished result, and recompute
+    them all when a worker that held some dies)."""
+    from distributed import as_completed as dask_completed
+
+    def submit(t: Task) -> Any:
+        return client.submit(dask_trial, t.model_dump_json(), limits, records.get(t.key), pure=False)
+
+    pending = {}
+    for t in tasks:
+        f = submit(t)
+        pending[f.key] = (f, t)
+    tries = dict.fromkeys((t.key for t in tasks), 1)
+    stream = dask_completed([f for f, _ in pending.values()])
+    for f in stream:
+        _, task = pending.pop(f.key)
+        try:
+            outcome: Outcome = f.result()
+        except InfrastructureError as exc:
+            outcome = exc
+        except Exception as exc:  # noqa: BLE001 - what Dask raises when it, not the trial, failed
+            outcome = _dask_failure(exc)
+        finally:
+            f.release()
+        if isinstance(outcome, InfrastructureError) and outcome.kind == "scheduler-lost":
+            # nothing more can run: every trial still out is unrun, not retried
+            yield task, outcome
+            for _, t in pending.values():
+                yield t, outcome
+            return
+        if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
+            tries[task.key] += 1
+            again = submit(task)
+            pending[again.key] = (again, task)
+            stream.add(again)
+            continue
+        yield task, outcome
+
+
+def _dask_failure(exc: BaseException) -> InfrastructureError:
+    """Dask's own exceptions as infrastructure failures: a worker that died with the
+    task (``KilledWorker``), a scheduler gone (cancelled futures, closed comms)."""
+    name = type(exc).__name__
+    if name == "ClosedClientError":
+        return InfrastructureError("scheduler-lost", "lost the Dask scheduler (the client is closed)")
+    if name == "KilledWorker":
+        return InfrastructureError("worker-lost", f"a Dask worker died while running the trial ({one_line(exc)})")
+    if name in ("CancelledError", "FutureCancelledError", "CommClosedError") or isinstance(exc, (OSError, TimeoutError)):
+        return InfrastructureError("scheduler-lost", f"lost the Dask scheduler ({name})")
+    return InfrastructureError("worker-lost", f"the Dask task failed outside the trial: {one_line(exc)}")
 
 
 def check_executor(executor: str) -> None:
@@ -161,9 +254,11 @@ def check_executor(executor: str) -> None:
 
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
               scheduler: str | None = None, records: dict[str, Record] | None = None, reg: Any = None,
-              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, dict[str, Any]]]:
+              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, Outcome]]:
     """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial;
-    ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites)."""
+    ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites).
+    An infrastructure failure that remains after :data:`RETRIES` comes in place
+    of a result: the caller must not store it."""
     workers = workers or default_workers()
     records = records or {}
     if executor == "local":
