@@ -324,7 +324,7 @@ def world_convert(
     from .worlds.io import save_world
 
     kind = format_of(target, fmt)  # a bad target fails before anything is read
-    world = resolve_world(source)  # the registry (plugins) is loaded only for SUITE:INDEX
+    world = resolve_world(source, None if Path(source).is_file() else _registry())  # plugins only for a suite
     save_world(world, target, kind)
     out.print(f"wrote {target} ({kind}: {world.n} vertices, {world.n_edges} edges)", markup=False)
 
