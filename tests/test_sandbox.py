@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -446,26 +447,36 @@ def test_killing_its_process_group_kills_only_the_sandbox(tmp_path: Path, mode: 
 LAUNCHER = """
 import os, sys, time
 from topobench.harness import sandbox
-sandbox.launch([sys.executable, "-c", "import time; time.sleep(60)", sys.argv[2]], sandbox.SandboxSpec(sys.argv[1], 300),
-               env={}, output_path=sys.argv[3])
-print("launched", flush=True)
+box = sandbox.launch([sys.executable, "-c", "import time; time.sleep(60)", sys.argv[2]],
+                     sandbox.SandboxSpec(sys.argv[1], 300), env={}, output_path=sys.argv[3])
+print("launched", box._own_scratch, flush=True)
 time.sleep(60)
 """
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_the_sandbox_dies_with_its_launcher(tmp_path: Path, mode: str) -> None:
+def test_the_sandbox_dies_with_its_launcher(tmp_path: Path, mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing keeps running, and the scratch folder the dead launcher could
+    not remove goes at the next process's first launch (its lock is free)."""
     require(mode)
     token = f"sbx-{uuid.uuid4().hex}"
     launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, mode, token, str(tmp_path / "out")],
                                 stdout=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        assert launcher.stdout is not None and launcher.stdout.readline() == "launched\n"
+        assert launcher.stdout is not None
+        said, scratch = launcher.stdout.readline().split()
+        assert said == "launched" and Path(scratch).is_dir()
         assert pids_with(token, programs_only=True)
     finally:
         launcher.kill()
         launcher.wait()
     eventually(lambda: pids_with(token) == [])
+    assert Path(scratch).is_dir()
+    monkeypatch.setattr(sandbox, "_SWEPT", threading.Event())  # as in a fresh process
+    box = sandbox.launch([sys.executable, "-c", "pass"], SandboxSpec("process", memory_mb=300), env={},
+                         output_path=str(tmp_path / "next"))  # a scratch folder of its own: the sweep runs
+    assert box.wait(20) == 0
+    assert not Path(scratch).exists() and not Path(scratch + ".lock").exists()
 
 
 @pytest.mark.parametrize("mode", MODES)

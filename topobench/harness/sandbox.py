@@ -368,6 +368,58 @@ def _preexec_rlimits(spec: SandboxSpec) -> Any:
     return apply
 
 
+SCRATCH_PREFIX = "topobench-sandbox-"
+_SCRATCH_LOCKS: dict[Path, int] = {}
+_SWEPT = threading.Event()
+
+
+def _new_scratch() -> Path:
+    """A fresh private scratch folder in the temporary folder, marked in use by
+    an ``flock`` on a sibling ``.lock`` file held until :func:`_drop_scratch`.
+    The first call in a process removes the folders of launchers that died
+    without cleaning up (their lock is free), whichever process they were."""
+    import fcntl
+
+    tmp = Path(tempfile.gettempdir())
+    if not _SWEPT.is_set():
+        _SWEPT.set()
+        for lock in tmp.glob(f"{SCRATCH_PREFIX}*.lock"):
+            try:
+                fd = os.open(lock, os.O_RDONLY)
+            except OSError:
+                continue
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # a live launcher holds it
+            finally:
+                os.close(fd)
+            shutil.rmtree(lock.with_suffix(""), ignore_errors=True)
+            lock.unlink(missing_ok=True)
+    while True:
+        # the lock first: a sweeper that wins the race for it deletes only a folder not yet made
+        fd, name = tempfile.mkstemp(prefix=SCRATCH_PREFIX, suffix=".lock")
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        path = Path(name[: -len(".lock")])
+        try:
+            path.mkdir(mode=0o700)
+        except FileExistsError:
+            os.close(fd)
+            os.unlink(name)
+            continue
+        _SCRATCH_LOCKS[path.resolve()] = fd
+        return path
+
+
+def _drop_scratch(path: Path) -> None:
+    """Remove a folder made by :func:`_new_scratch`, and its lock."""
+    shutil.rmtree(path, ignore_errors=True)
+    fd = _SCRATCH_LOCKS.pop(path, None)
+    if fd is not None:
+        path.with_name(path.name + ".lock").unlink(missing_ok=True)
+        os.close(fd)
+
+
 def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds: tuple[int, ...] = (),
            output_path: str, scratch: str | None = None, ro_paths: tuple[str, ...] = ()) -> Sandboxed:
     """Start ``argv`` (``argv[0]`` is a Python executable) in the sandbox ``spec``.
@@ -399,7 +451,7 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     argv = [shutil.which(argv[0]) or argv[0], *argv[1:]]
     uid = _fresh_uid() if spec.mode == "bwrap" and _as_root() else None
     own_scratch = scratch is None
-    scratch_dir = Path(tempfile.mkdtemp(prefix="topobench-sandbox-") if own_scratch else scratch).resolve()
+    scratch_dir = (_new_scratch() if scratch is None else Path(scratch)).resolve()
     try:
         scratch_dir.mkdir(parents=True, exist_ok=True)
         os.chmod(scratch_dir, 0o700)
@@ -415,7 +467,7 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         out_fd = os.open(output_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_APPEND, 0o644)
     except OSError as exc:
         if own_scratch:
-            shutil.rmtree(scratch_dir, ignore_errors=True)
+            _drop_scratch(scratch_dir)
         raise InfrastructureError("sandbox", f"cannot prepare the sandbox: {exc}") from exc
     try:
         if spec.mode == "bwrap":
@@ -426,7 +478,7 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
         return _launch_process(argv, spec, full_env, pass_fds, out_fd, scratch_dir, own_scratch, marker)
     except BaseException:
         if own_scratch:
-            shutil.rmtree(scratch_dir, ignore_errors=True)
+            _drop_scratch(scratch_dir)
         raise
     finally:
         os.close(out_fd)
@@ -788,7 +840,7 @@ class Sandboxed:
             self._cgroup.kill()  # the command is over: nothing of the sandbox may remain
             self._cgroup.remove()
         if self._own_scratch is not None:
-            shutil.rmtree(self._own_scratch, ignore_errors=True)
+            _drop_scratch(self._own_scratch)
 
     def __del__(self) -> None:  # a forgotten sandbox must not keep running
         try:
