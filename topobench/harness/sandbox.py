@@ -428,7 +428,8 @@ def launch(argv: list[str], spec: SandboxSpec, *, env: dict[str, str], pass_fds:
     ``output_path`` (truncated); ``pass_fds`` stay open with their numbers.  The
     working directory and ``TMPDIR`` are ``scratch``, the only writable folder
     besides the private tmpfs ``/tmp`` (created, and removed once the sandbox is
-    over, when None; a given folder is made the sandbox uid's and kept).  In
+    over, when None -- if the launcher dies first, by the next process's first
+    launch; a given folder is made the sandbox uid's and kept).  In
     bwrap mode ``NUMBA_CACHE_DIR`` points at a copy of the primed cache (see
     :func:`prime_numba_cache`) in ``scratch``.  What the command needs from the
     hidden folders (``/tmp``, the launcher's home) is bound back read-only:
