@@ -267,7 +267,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
 
     from topobench import cli, recording
     from topobench.check import STEP_TIMEOUT
-    from topobench.leaderboard import CI_LEVEL
+    from topobench.intervals import CONFIDENCE as CI_LEVEL
     from topobench.mapping.managers import FullOptions
     from topobench.reproduce import EXPERIMENTS, tasks_of
     from topobench.reproduce.kinds import FIG13_N_MAX
