@@ -88,7 +88,7 @@ CASES: list[tuple[Any, ...]] = [
     ("comp-unknown-option", ["compete", "c.json"], {"c.json": _comp(manager_options={"q": 1})}, "unknown option 'q'"),
     ("comp-track-nope", ["compete", "c.json", "--track", "nope"], {"c.json": _comp()},
      "--track 'nope': competition 'bad' has tracks strategies", SUB),
-    ("comp-entry-nope", ["compete", "c.json", "--entry", "nope"], {"c.json": _comp()}, "--entry 'nope' is not an entry"),
+    ("comp-entry-nope", ["compete", "c.json", "--entry", "nope"], {"c.json": _comp()}, "--entry 'nope' is not an installed strategy"),
     ("comp-name-slash", ["compete", "c.json"], {"c.json": _comp_top(name="a/b")}, "name: 'a/b' is not a name"),
     ("comp-name-escape", ["compete", "c.json"], {"c.json": _comp_top(name="../../escaped")}, "is not a name", SUB),
     ("comp-version-slash", ["compete", "c.json"], {"c.json": _comp_top(version="1/2")}, "version: '1/2' is not a name"),
