@@ -25,6 +25,11 @@ TINY = {"name": "faultcomp", "version": "1", "description": "for tests", "seed":
                                        "exclude": ["bfet", "bft"]}]}
 
 
+def _rec(name: str) -> dict:
+    """A valid stored record keyed by ``name``'s hash."""
+    return {"key": hashlib.sha256(name.encode()).hexdigest(), "result": {"status": "ok"}}
+
+
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else "absent"
 
@@ -32,13 +37,13 @@ def _sha(path: Path) -> str:
 def test_a_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path):
     path = tmp_path / "r.jsonl"
     with ResultsStore(path, lock=True) as first:
-        first.append({"key": "a", "result": {"status": "ok"}})
+        first.append(_rec("a"))
         with pytest.raises(TopobenchError, match="another topobench process"):
             ResultsStore(path, lock=True)
         # readers never lock, so the leaderboard can read a file being written
-        assert "a" in ResultsStore(path)
+        assert _rec("a")["key"] in ResultsStore(path)
     with ResultsStore(path, lock=True) as again:  # released by close()
-        assert "a" in again
+        assert _rec("a")["key"] in again
 
 
 def test_compete_on_a_locked_results_file_exits_with_one_line_and_runs_nothing(tmp_path):
@@ -46,7 +51,7 @@ def test_compete_on_a_locked_results_file_exits_with_one_line_and_runs_nothing(t
     comp.write_text(json.dumps(TINY))
     results = tmp_path / "r.jsonl"
     with ResultsStore(results, lock=True) as holder:
-        holder.append({"key": "x", "result": {"status": "ok"}})
+        holder.append(_rec("x"))
         before = _sha(results)
         r = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
         assert r.code == 2, r.err
@@ -61,7 +66,7 @@ def test_a_full_disk_keeps_every_record_written_before_it(tmp_path, monkeypatch)
 
     path = tmp_path / "r.jsonl"
     store = ResultsStore(path, lock=True)
-    store.append({"key": "a", "result": {}})
+    store.append(_rec("a"))
     real_write = store_mod.os.write
 
     def full(fd, data):
@@ -69,11 +74,11 @@ def test_a_full_disk_keeps_every_record_written_before_it(tmp_path, monkeypatch)
 
     monkeypatch.setattr(store_mod.os, "write", full)
     with pytest.raises(InfrastructureError) as info:
-        store.append({"key": "b", "result": {}})
+        store.append(_rec("b"))
     assert info.value.kind == "disk-full" and "1 records are kept" in str(info.value)
     monkeypatch.setattr(store_mod.os, "write", real_write)
     store.close()
-    assert set(ResultsStore(path).records) == {"a"}
+    assert set(ResultsStore(path).records) == {_rec("a")["key"]}
 
 
 def test_a_full_disk_during_compete_is_one_line_and_exit_3(tmp_path):
@@ -108,12 +113,12 @@ def test_a_full_disk_during_compete_is_one_line_and_exit_3(tmp_path):
 
 def _tasks(tmp_path):
     from topobench.competitions import load_competition
+    from topobench.harness.catalog import discover
     from topobench.harness.plan import plan
-    from topobench.plugins import registry
 
     comp = tmp_path / "c.json"
     comp.write_text(json.dumps(TINY))
-    return plan(load_competition(str(comp)), registry())
+    return plan(load_competition(str(comp)), discover(plugins=False))
 
 
 def test_an_infrastructure_failure_is_retried_in_a_fresh_run_and_then_stored_once(tmp_path, monkeypatch):
@@ -124,16 +129,16 @@ def test_an_infrastructure_failure_is_retried_in_a_fresh_run_and_then_stored_onc
     from topobench.harness.isolation import Limits
 
     tasks = _tasks(tmp_path)
-    real, calls = ex.run_isolated, {}
+    real, calls = ex.run_one, {}
 
-    def flaky(spec, limits, record, kind):
-        key = spec.model_dump_json()
+    def flaky(task, *args):
+        key = task.spec.model_dump_json()
         calls[key] = calls.get(key, 0) + 1
-        if spec == tasks[0].spec and calls[key] <= ex.RETRIES:
+        if task.spec == tasks[0].spec and calls[key] <= ex.RETRIES:
             raise InfrastructureError("worker-lost", "the worker went away")
-        return real(spec, limits, record, kind)
+        return real(task, *args)
 
-    monkeypatch.setattr(ex, "run_isolated", flaky)
+    monkeypatch.setattr(ex, "run_one", flaky)
     store = ResultsStore(tmp_path / "r.jsonl", lock=True)
     run_with_progress(tasks, store, Limits(60, 1024), Console(file=open(os.devnull, "w")), "local", 2, None, {})
     store.close()
@@ -150,12 +155,12 @@ def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_re
         import sys
         import topobench.harness.executors as ex
         from topobench.errors import InfrastructureError
-        real = ex.run_isolated
-        def broken(spec, *a):
-            if spec.world == "ci-tiny:1":
+        real = ex.run_one
+        def broken(task, *a):
+            if task.spec.world == "ci-tiny:1":
                 raise InfrastructureError("plugin-mismatch", "entry 'lbe' differs on worker w1")
-            return real(spec, *a)
-        ex.run_isolated = broken
+            return real(task, *a)
+        ex.run_one = broken
         from topobench.cli import main
         sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
                     "--out", {str(tmp_path / 'lb')!r}, "--workers", "2"]
