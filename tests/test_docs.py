@@ -257,6 +257,33 @@ def _asserted_in(test: str, literal: str) -> bool:
     return literal in ast.get_source_segment((ROOT / path).read_text(), fn)
 
 
+def _not_identifiable() -> dict[str, int]:
+    """Per hypothesis class, how many shipped worlds are not identifiable (from the suites' manifest)."""
+    from topobench.identify import CLASSES
+    from topobench.suites import builtin_suite_names, load_builtin_suite
+
+    rows = [r for name in builtin_suite_names() for r in load_builtin_suite(name).identifiability()]
+    return {c: sum(not r[c]["identifiable"] for r in rows) for c in CLASSES}
+
+
+def _smallest_simple_maps() -> bool:
+    """Every cycle looks like C3, every 3-regular world like K4, the 4x4 grid like a 12-vertex map."""
+    from topobench.suites import load_builtin_suite
+
+    def smallest(suite: str) -> list[tuple[list[int], int]]:
+        s = load_builtin_suite(suite)
+        return [(sorted(set(w.degrees)), r["simple"]["minimal_vertices"])
+                for w, r in zip(s.worlds, s.identifiability(), strict=True)]
+
+    cycles, regular = smallest("hard-cycle"), smallest("hard-regular")
+    grid = load_builtin_suite("hard-grid")
+    four_by_four = [i for i, w in enumerate(grid.worlds) if w.n == 16 and sorted(set(w.degrees)) == [2, 3, 4]]
+    return (cycles and all(d == [2] and m == 3 for d, m in cycles)
+            and any(d == [3] for d, _ in regular) and all(m == 4 for d, m in regular if d == [3])
+            and bool(four_by_four) and all(grid.identifiability()[i]["simple"]["minimal_vertices"] == 12
+                                           for i in four_by_four))
+
+
 def _default(command: Callable, param: str):
     return inspect.signature(command).parameters[param].default.default
 
@@ -265,8 +292,17 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
     """(file, the sentence fragment holding the number, a check against the code)."""
     import tomllib
 
-    from topobench import cli, recording
+    from topobench import cli, jsonio, protocols, recording
     from topobench.check import STEP_TIMEOUT
+    from topobench.competitions import MAX_REPEATS
+    from topobench.competitions.validate import MAX_TRIALS
+    from topobench.harness import sandbox
+    from topobench.intervals import clopper_pearson
+    from topobench.mapping.managers import MAX_RECOVER_N, HMAOptions
+    from topobench.protocols import FeatureSettings
+    from topobench.stop import MAX_STEPS
+    from topobench.suites import builtin_suite_names
+    from topobench.worlds import world
     from topobench.intervals import CONFIDENCE as CI_LEVEL
     from topobench.mapping.managers import FullOptions
     from topobench.reproduce import EXPERIMENTS, tasks_of
@@ -311,25 +347,59 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (readme, "(100 worlds per density, 10- and 30-node graphs)",
          lambda: {(len(load_builtin_suite(s.suite)), load_builtin_suite(s.suite)[0].n)
                   for t in paper.tracks for s in t.suites if s.worlds is None} == {(100, 10), (100, 30)}),
-        (readme, "(with a 95% bootstrap CI)", lambda: ci),
         (readme, "its last 8 vertices", lambda: recording.TRAIL == 8),
         (readme, "**hypothesis #1..#k** (top right, `--record-top`, default 3)",
          lambda: _default(cli.run, "record_top") == 3 == _default(cli.compete, "record_top")
          and 'name=f"hypothesis #{k + 1}"' in inspect.getsource(recording)),
         (readme, "rank (0 once it has dropped out", lambda: 'append(rank if rank is not None else 0)'
          in inspect.getsource(recording)),
-        (readme, "with 95% bootstrap CIs", lambda: ci),
         (readme, "Table I, Fig. 13 and Table III", lambda: fig(13)),
         (readme, "Fig. 13 uses the suites `paper-20-1.2` and `paper-40-1.2` besides the 10- and 30-node ones, doubles "
                  "N from 1 up to 32 768",
          lambda: FIG13_N_MAX == 32_768 and {t.spec.world.rsplit(":", 1)[0] for t in tasks_of(EXPERIMENTS["fig13"], False)}
          == {"paper-10-1.2", "paper-20-1.2", "paper-30-1.2", "paper-40-1.2"}),
-        (readme, "(18 432 trials)", lambda: sum(len(tasks_of(e, False)) for e in EXPERIMENTS.values()) == 18_432),
+        (readme, "bundled with Python 3.11 does not",
+         lambda: tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["requires-python"] == ">=3.11"),
+        (readme, "nesting at most 64 deep, number literals at most 40 characters",
+         lambda: jsonio.MAX_DEPTH == 64 and jsonio.MAX_NUMBER_CHARS == 40),
+        (readme, "at most 256 MiB", lambda: jsonio.MAX_FILE_BYTES == 256 * 2**20),
+        (readme, "a world has at most 1 000 000 vertices and 4 000 000 ports",
+         lambda: world.MAX_VERTICES == 1_000_000 and world.MAX_PORTS == 4_000_000),
+        (readme, "feature vectors at most 64 values within ±10^6, `sigma` at most 10^6",
+         lambda: protocols.MAX_FEATURES == 64 and protocols.MAX_FEATURE_ABS == 1e6 == protocols.MAX_SIGMA),
+        (readme, "a stop rule at most 10 000 000 steps", lambda: MAX_STEPS == 10_000_000),
+        (readme, "HMA's `n` at most 2^20",
+         lambda: MAX_RECOVER_N == 2**20 and any(getattr(m, "le", None) == 2**20
+                                                for m in HMAOptions.model_fields["n"].metadata)),
+        (readme, "at most 1 000 repeats per suite and 1 000 000 trials",
+         lambda: MAX_REPEATS == 1000 and MAX_TRIALS == 1_000_000),
+        (readme, "Fig. 14's 50-node world with N = 8",
+         lambda: {(t.spec.world, t.spec.manager_options.get("n")) for t in tasks_of(EXPERIMENTS["fig14"], False)
+                  if t.spec.features} == {("paper-50-1.2:0", 8)} and load_builtin_suite("paper-50-1.2")[0].n == 50),
+        (readme, "Since 0.3.0; 0.2.0 read spectral + variance",
+         lambda: tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"] == "0.3.0"
+         and HMAOptions().dispersion == "trace" and FeatureSettings.model_fields["sigma_is"].default == "std"),
+        (readme, "every cycle looks like C3, every 3-regular world like K4, the 4x4 grid like a 12-vertex map",
+         _smallest_simple_maps),
+        (readme, "33 shipped worlds are not identifiable under simple-graph hypotheses (all of hard-cycle, hard-prism "
+                 "and hard-regular, the 4x4 world of hard-grid, ci-tiny's C5 and 3-prism), 42 under multigraph ones",
+         lambda: _not_identifiable() == {"simple": 33, "multigraph": 42}),
+        (readme, "so a 100-world suite does not drown a 6-world one",
+         lambda: {100, 6} <= {s.worlds or len(load_builtin_suite(s.suite)) for c in shipped_names()
+                              for tr in load_competition(c).tracks for s in tr.suites}),
+        (readme, "**Intervals** (95%", lambda: ci),
+        (readme, "15 of 15 gives [0.78, 1.00], not [1, 1]",
+         lambda: tuple(round(x, 2) for x in clopper_pearson(15, 15)) == (0.78, 1.0)),
+        (readme, "with 95% intervals (as the board's", lambda: ci),
         (contrib, "a step takes more than 5 s", lambda: STEP_TIMEOUT == 5.0),
+        (contrib, "(95% Clopper–Pearson interval shown)", lambda: ci),
+        (contrib, "the budget plus 1 GiB of address space", lambda: sandbox.AS_HEADROOM_MB == 1024),
+        (contrib, "The budget is a cgroup v2 where", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),
+        (contrib, "without cgroup v2,", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),
+        (contrib, "every 0.1 s", lambda: sandbox.POLL_S == 0.1),
         (contrib, "Exit status 0 means pass", lambda: _asserted_in(
             "tests/test_plugins.py::test_check_passes_the_builtins", "r.code == 0")),
         (contrib, "(HMA, N = 100)", lambda: hma_n),
-        (contrib, "(95% bootstrap CI shown)", lambda: ci),
     ]
 
 
