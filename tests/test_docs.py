@@ -86,8 +86,9 @@ def test_records_compete_and_reproduce_build_follow_the_result_schema():
     check = validator("result")
     result = run_trial(TrialSpec(world="ci-tiny:0", stop="steps:5")).result.model_dump(mode="json")
     result["peak_rss"] = 1 << 20
-    reg = load_registry()
-    for task in plan(load_competition("standard"), reg)[:3] + tasks_of(EXPERIMENTS["table1"], True)[:3]:
+    from topobench.harness.catalog import discover
+
+    for task in plan(load_competition("standard"), discover())[:3] + tasks_of(EXPERIMENTS["table1"], True)[:3]:
         check.validate(record_of(task, result))
     with pytest.raises(jsonschema.ValidationError):
         check.validate({**record_of(task, result), "colour": 1})

@@ -45,6 +45,11 @@ class CompetitionRecord(BaseModel):
     entry: str = Field(description="the strategy (or, in the managers track, the manager) ranked")
     plugin: str
     plugin_version: str
+    distribution: str | None = Field(None, description="the installed distribution the entry comes from "
+                                     "(absent in results written before entries were pinned)")
+    content_hash: str | None = Field(None, description="sha256 over the entry's installed files (part of the key)")
+    code: dict[str, str] | None = Field(None, description="distribution -> content hash of every distribution the "
+                                        "trial runs (the entry's, its fixed counterpart's, topobench's)")
     strategy: str
     strategy_options: dict[str, Any]
     manager: str
