@@ -162,12 +162,14 @@ DIFFERENCES: dict[str, str] = {
               "crossing level's models count.  Averaged over that whole level instead of its first 1000 generated, "
               "20 trials give BFT 1.23 but BFET 1.79, LBE 0.95 2.24 and 0.99 2.59, so neither reading fits all four "
               "rows; our BFT enumerates non-backtracking traces (see Fig. 8), which the paper does not specify.",
-    "fig17": "The solved fraction rises with sigma as in the paper, but at about the square of the paper's sigma.  "
-             "Checked: theta of the true assignment recomputed by hand from the raw observations (numpy cov, "
-             "2-norm) equals the engine's; with sigma as a variance (DESIGN.md, and the paper's text: 'each "
-             "diagonal element of the covariance matrix ... is set to sigma') a pair of singleton vertices closer "
-             "than 2 in feature space already gives theta > omega = 2.  The paper's curves fit sigma being a "
-             "standard deviation.",
+    "fig17": "Panel (b): the paper says omega must exceed 1 to function properly.  Under the default reading "
+             "omega = 1 still solves 0.90 (0.99 at omega = 2, 1.00 from 3): at a standard deviation of 8 the "
+             "vertices are so well separated that the truth's theta seldom exceeds 1.  Only the variance readings "
+             "collapse at omega = 1 (trace 0.05, spectral 0.00, frobenius 0.02), and they are the readings Table IV "
+             "rules out (p <= 0.001); the other std readings keep 0.67 (spectral) and 0.70 (frobenius).  So this "
+             "remark is the one claim of the paper's feature experiments the default reading does not reproduce.  "
+             "Larger omega costs more time per trial under every reading (trace/std: 0.11 s at omega = 1, about "
+             "0.3 s from omega = 3, on a loaded machine), as panel (c) says.",
     "table2": "The true graph is ranked first in 95.8% of solved trials against the paper's 99.5%.  Checked on "
               "the first 12 solved trials with rank 2: in 9 the model ranked above it is another closed 10-vertex "
               "model, an exact tie in h_w that our tie rule (parent rank, then candidate order) puts first, and in "
@@ -176,10 +178,11 @@ DIFFERENCES: dict[str, str] = {
               "beyond what the world sample allows: our 10 000 trials are 100 worlds x 100 seeds, and per-world "
               "solved fractions range from 0.32 (10th percentile) to 1.0 (90th), so a bootstrap over the 100 "
               "worlds gives [0.68, 0.79], which holds the paper's 0.70.",
-    "table4": "Fewer 30-node graphs solved than the paper at every sigma, for the reason given under Fig. 17 (the "
-              "feature sets of 30 vertices contain close singleton pairs far more often at a variance of sigma "
-              "than at a standard deviation of sigma); at sigma = 256 (standard deviation 16) 3 of 8 runs survive "
-              "to coverage with the true map first.",
+    "fig14": "The paper's own graph is not published; paper-50-1.2:0 stands in for it, and LBE p = 0.99 covers it "
+             "in 10 152 steps against the paper's 3918 (the same walk and result as at 0.2.0: no features).  With "
+             "features the paper solved its graph with N = 8; under the default reading 1 of the 30 walks here "
+             "keeps the truth to edge coverage (ranked first, covered at step 2507), the other 29 lose it before "
+             "coverage (the set dies out a median 190 steps in), so N = 8 is at the edge of enough on this world.",
 }
 
 
@@ -193,6 +196,25 @@ NOTES: dict[str, str] = {
               "equal to it on the same recorded walk.  dst_s is the reading of DST's s (DSTOptions.smallest): "
               "held = the smallest model before the observation, level = the smallest candidate after it; both "
               "run on the same 100 walks per ratio.",
+    "fig17": "reading is the feature metric's reading the paper leaves open: the norm of each vertex's "
+             "sample covariance in theta (HMAOptions.dispersion: trace, spectral or frobenius) / whether sigma is "
+             "the standard deviation or the variance of the vertices' feature means (FeatureSettings.sigma_is).  "
+             "trace/std is the default since 0.3.0 (Table IV and Fig. 14 decide it); spectral/variance was 0.2.0's "
+             "reading and reproduces 0.2.0's rows exactly.  Every reading runs the same walks and seeds, so a "
+             "variance row at sigma equals the std row at sqrt(sigma) of the same norm (trace/variance at 4, 16, "
+             "64 = trace/std at 2, 4, 8).  The paper gives Fig. 17 as plots only.  (a) Under every reading the "
+             "solved fraction rises from about 0 to about 1 with sigma; trace/std rises first (0.38 / 0.89 at "
+             "sigma 2 / 4, spectral/std 0.00 / 0.50, frobenius/std 0.05 / 0.63).",
+    "table4": "Ten trials per row, as the paper.  reading is the feature metric's reading (see Fig. 17); the "
+              "default, trace/std, gives 0.1 / 0.3 / 0.8 against the paper's 0.2 / 0.5 / 1.0, each row within "
+              "Fisher's exact test of the paper's own 10 trials (p = 1.0 / 0.65 / 0.47; 12 of 30 solved in all "
+              "against 17, p = 0.30).  Every other reading falls short where the paper solved every graph: at "
+              "sigma = 16 frobenius/std solves 4, spectral/std 2, trace/variance 1 and the other two none (p <= "
+              "0.011 each), 0 to 4 of 30 in all (p <= 0.001).  That is why trace/std is the default.",
+    "fig14": "The feature run is repeated over 30 walks (trial seeds: walk, feature means and noise) per reading, "
+             "since one walk would decide a reading by chance; the run without features is the paper's single "
+             "walk.  Under the other readings none of the 30 walks keeps the truth: their sets die out a median "
+             "10-64 steps in (trace/std: 190).",
     "table3": "The unpruned tree is followed until a level holds 1000 models (the paper's 'grew to 1000 models', "
               "read in the sense of Table I's memory); the first 1000 generated on that level (parents in rank "
               "order, each parent's children in candidate order) are averaged, sizes divided by the vertices the "
