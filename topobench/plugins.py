@@ -18,7 +18,7 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Any
+from typing import Any, ClassVar, Generic, TypeVar
 
 import pluggy
 from pydantic import BaseModel
@@ -63,26 +63,38 @@ class Entry:
                 "description": self.description, "options": self.options.model_json_schema()}
 
 
-@dataclass
-class Registry:
-    entries: dict[str, dict[str, Entry]] = field(default_factory=lambda: {k: {} for k in KINDS})
-    failures: list[tuple[str, str]] = field(default_factory=list)
-    plugins: dict[str, str] = field(default_factory=dict)  # plugin name -> distribution version
+E = TypeVar("E")
 
-    def get(self, kind: str, name: str) -> Entry:
+
+class EntryLookup(Generic[E]):
+    """Lookup by kind and name over ``entries`` (kind -> name -> entry), shared by
+    the in-process :class:`Registry` and the discovered catalog of entries as data;
+    ``known_as`` words the unknown-name error ("registered", "installed")."""
+
+    entries: dict[str, dict[str, E]]
+    known_as: ClassVar[str] = "registered"
+
+    def get(self, kind: str, name: str) -> E:
         try:
             return self.entries[kind][name]
         except KeyError:
             known = ", ".join(sorted(self.entries[kind])) or "(none)"
-            raise OptionError(f"unknown {kind} {name!r}; registered: {known}") from None
+            raise OptionError(f"unknown {kind} {name!r}; {self.known_as}: {known}") from None
 
     def names(self, kind: str) -> list[str]:
         return sorted(self.entries[kind])
 
-    def all(self) -> Iterable[Entry]:
+    def all(self) -> Iterable[E]:
         for kind in KINDS:
             for name in sorted(self.entries[kind]):
                 yield self.entries[kind][name]
+
+
+@dataclass
+class Registry(EntryLookup[Entry]):
+    entries: dict[str, dict[str, Entry]] = field(default_factory=lambda: {k: {} for k in KINDS})
+    failures: list[tuple[str, str]] = field(default_factory=list)
+    plugins: dict[str, str] = field(default_factory=dict)  # plugin name -> distribution version
 
     def descriptions(self) -> dict[str, str]:
         """Every strategy's and manager's one-line description, by name: the board's data."""

@@ -27,14 +27,14 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import metadata
-from typing import Any
+from typing import Any, ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .. import wire
 from ..errors import InfrastructureError, OptionError, TopobenchError
 from ..hookspecs import PROJECT
-from ..plugins import BUILTIN, KINDS, PluginConflictError, _allowlist, builtin_registry, content_hash
+from ..plugins import BUILTIN, KINDS, EntryLookup, PluginConflictError, _allowlist, builtin_registry, content_hash
 
 DISCOVERY_TIMEOUT_S = 300.0  #: a first run may compile a plugin's numba code
 MAX_DISCOVERY_BYTES = 256 * 2**20
@@ -98,28 +98,14 @@ class EntryInfo:
 
 
 @dataclass
-class Catalog:
+class Catalog(EntryLookup[EntryInfo]):
+    known_as: ClassVar[str] = "installed"
     entries: dict[str, dict[str, EntryInfo]] = field(default_factory=lambda: {k: {} for k in KINDS})
     failures: list[tuple[str, str]] = field(default_factory=list)
     plugins: dict[str, str] = field(default_factory=dict)  #: plugin (entry point) name -> version
     dists: dict[str, Distribution] = field(default_factory=dict)  #: plugin name -> its distribution
     suites: dict[str, Any] = field(default_factory=dict)  #: a plugin's suites, as data
     validated: dict[tuple[str, str, str], tuple[dict[str, Any] | None, str | None]] = field(default_factory=dict)
-
-    def get(self, kind: str, name: str) -> EntryInfo:
-        try:
-            return self.entries[kind][name]
-        except KeyError:
-            known = ", ".join(sorted(self.entries[kind])) or "(none)"
-            raise OptionError(f"unknown {kind} {name!r}; installed: {known}") from None
-
-    def names(self, kind: str) -> list[str]:
-        return sorted(self.entries[kind])
-
-    def all(self) -> Iterable[EntryInfo]:
-        for kind in KINDS:
-            for name in sorted(self.entries[kind]):
-                yield self.entries[kind][name]
 
     def plugins_for(self, strategy: str, manager: str) -> tuple[str, ...]:
         """The plugins a contestant must load to build this strategy and manager."""
