@@ -69,20 +69,23 @@ if "multiprocessing.forkserver" in " ".join(getattr(sys, "orig_argv", [])):
     ("topobench.harness.trial", "RuntimeError"),  # a failure inside the warm-up
 ])
 def test_a_preload_failure_is_one_error_line_and_no_result(tmp_path, module, exc):
+    """The trusted trial server (the forkserver of ``reproduce``'s trial kinds; plain
+    trials run refereed against a contestant) cannot preload: an infrastructure
+    failure, retried, then one line and exit 3, and no result stored."""
     hook = tmp_path / "hook"
     hook.mkdir()
     (hook / "sitecustomize.py").write_text(textwrap.dedent(HOOK.format(module=module, exc=exc)))
-    comp = _competition(tmp_path)
-    results = tmp_path / "r.jsonl"
-    r = run_cli("compete", str(comp), "--entry", "lbe", "--workers", "2", "--results", str(results),
-                "--out", str(tmp_path / "board"), env={**ENV, "PYTHONPATH": str(hook)})
-    assert r.code == 2
-    lines = r.err.strip().splitlines()
+    results = tmp_path / "res"
+    r = run_cli("reproduce", "table1", "--quick", "--workers", "2", "--results", str(results),
+                "--out", str(tmp_path / "report.md"), env={**ENV, "PYTHONPATH": str(hook)})
+    assert r.code == 3, r.err
+    lines = [x for x in r.err.strip().splitlines() if not x.startswith("topobench: compiling")]
     assert len(lines) == 1, r.err
-    assert lines[0].startswith("topobench: error: the trial server could not preload topobench: ")
+    assert lines[0].startswith("topobench: error: preload: ")
+    assert "the trial server could not preload topobench: " in lines[0]
     assert f"{exc}: simulated: {module} broken in the trial server" in lines[0]
-    assert not results.exists() or results.read_text() == ""
-    assert not (tmp_path / "board").exists()
+    assert all(p.read_text() == "" for p in results.glob("*.jsonl"))
+    assert not (tmp_path / "report.md").exists()
 
 
 def test_infrastructure_errors_survive_pickling():
