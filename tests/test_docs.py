@@ -302,7 +302,6 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
     from topobench.mapping.managers import MAX_RECOVER_N, HMAOptions
     from topobench.protocols import FeatureSettings
     from topobench.stop import MAX_STEPS
-    from topobench.suites import builtin_suite_names
     from topobench.worlds import world
     from topobench.intervals import CONFIDENCE as CI_LEVEL
     from topobench.mapping.managers import FullOptions

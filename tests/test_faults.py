@@ -170,7 +170,7 @@ def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_re
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 3, proc.stderr
     errors = [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
-    assert errors == [f"topobench: error: plugin-mismatch: 1 trial(s) not run (not stored; rerun to resume): "
+    assert errors == ["topobench: error: plugin-mismatch: 1 trial(s) not run (not stored; rerun to resume): "
                       "entry 'lbe' differs on worker w1"]
     stored = [json.loads(x) for x in results.read_text().splitlines()]
     assert len(stored) == 2 and all(r["world"] != 1 for r in stored)

@@ -7,6 +7,8 @@ board under a pseudo-terminal at 100 and 120 columns.
 
 from __future__ import annotations
 
+import hashlib
+
 import fcntl
 import json
 import os
@@ -37,7 +39,8 @@ def rec(entry: str, world: int, *, suite: str = "s1", track: str = "strategies",
     res = {"status": "ok", "solved": True, "rank": 1, "cover_step": 100, "steps": 100, "halted": False,
            "capped": False, "max_hypotheses": 10, "peak_bytes": 2048, "wall_s": 0.5, "peak_rss": 100 * 2**20}
     res.update(result)
-    return {"key": f"{competition}-{track}-{suite}-{entry}-{world}-{repeat}", "competition": competition,
+    ident = f"{competition}-{track}-{suite}-{entry}-{world}-{repeat}"
+    return {"key": hashlib.sha256(ident.encode()).hexdigest(), "competition": competition,
             "competition_version": version, "track": track, "suite": suite, "suite_version": "1",
             "suite_hash": "abc", "world": world, "repeat": repeat, "entry": entry, "plugin": "p",
             "plugin_version": "9", "manager": "hma", "manager_options": {"n": 100}, "strategy": entry,

@@ -4,13 +4,9 @@ and the plugin template's own tests and README."""
 from __future__ import annotations
 
 import re
-import types
 
-from topobench.check import check_strategy
-from topobench.plugins import Entry
 from topobench.protocols import TrialResult
 from topobench.recording import end_event
-from topobench.strategies.base import NoOptions
 
 from helpers import run_cli, run_package_tests
 
@@ -33,47 +29,22 @@ def test_a_recordings_last_event_says_where_the_true_map_stands():
         "trial ended: exhausted, not solved, the true map not held"
 
 
-class _Clock:
-    """A stand-in for check's ``time``: every reading 1 us after the last, plus any ``advance``."""
+def test_check_does_not_report_a_first_call_warm_up_as_the_slowest_step():
+    """The contestant's clock keeps a walk's first call (imports, JIT compiles,
+    caches: no step's cost) out of the max that check reports."""
+    from topobench.check import Report
+    from topobench.contestant import _Clock
 
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def perf_counter(self) -> float:
-        self.now += 1e-6
-        return self.now
-
-    def advance(self, seconds: float) -> None:
-        self.now += seconds
-
-
-def test_check_does_not_report_a_first_call_warm_up_as_the_slowest_step(monkeypatch):
-    import topobench.check as chk
-
-    clock = _Clock()
-    monkeypatch.setattr(chk, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
-    warmed: list[bool] = []
-
-    class WarmsUp:
-        """Like a JIT-compiled strategy: its first call in the process costs a second."""
-
-        def __init__(self, options):
-            pass
-
-        def reset(self, seed):
-            pass
-
-        def act(self, observation, belief):
-            if not warmed:
-                warmed.append(True)
-                clock.advance(1.0)
-            return 1 % observation.degree
-
-    rep = check_strategy(Entry("strategy", "warmsup", WarmsUp, NoOptions, "", "test", "0"))
-    assert rep.ok, rep.checks
-    assert abs(rep.first_call_us - 1e6 - 1.0) < 1e-3
-    assert abs(rep.step_us_max - 1.0) < 1e-6 and abs(rep.step_us_mean - 1.0) < 1e-6
-    assert rep.to_json()["first_call_us"] == rep.first_call_us
+    walk = _Clock()
+    for seconds in (1.0, 2e-6, 1e-6, 3e-6):  # a one-second warm-up, then three steps
+        walk.add(seconds)
+    other = _Clock()
+    for seconds in (0.5, 4e-6):
+        other.add(seconds)
+    rep = Report("warmsup", "strategy", "test")
+    rep.timing([tuple(walk.doc()), tuple(other.doc())])
+    assert abs(rep.step_us_max - 4.0) < 1e-9
+    assert rep.to_json()["step_us_max"] == rep.step_us_max
 
 
 def test_the_template_tests_pass_whatever_options_the_strategy_has(tmp_path):

@@ -7,7 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 
 from rerun.chunk import RrdReader  # rerun-sdk is a core dependency: never skip these
 

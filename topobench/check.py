@@ -55,7 +55,6 @@ class Report:
     checks: list[Check] = field(default_factory=list)
     step_us_mean: float = 0.0
     step_us_max: float = 0.0
-    first_call_us: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -76,7 +75,6 @@ class Report:
     def to_json(self) -> dict[str, Any]:
         return {"entry": self.entry, "kind": self.kind, "plugin": self.plugin, "ok": self.ok,
                 "step_us_mean": self.step_us_mean, "step_us_max": self.step_us_max,
-                "first_call_us": self.first_call_us,
                 "checks": [c.__dict__ for c in self.checks]}
 
 

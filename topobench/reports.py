@@ -92,4 +92,4 @@ def print_check(console: Console, rep: Any) -> None:
         console.print(f"  {mark} {c.name}" + (f": {c.detail}" if c.detail else ""), highlight=False)
     if rep.step_us_mean:
         console.print(f"  time per step: mean {rep.step_us_mean:.1f} us, max {rep.step_us_max:.1f} us "
-                      f"(the first call, {rep.first_call_us:.1f} us, is a warm-up and not counted)")
+                      "(the max leaves out each walk's first call, a warm-up)")

@@ -19,7 +19,6 @@ process, which returns the normalised options or a one-line error.
 from __future__ import annotations
 
 import os
-import socket
 import sys
 import tempfile
 from collections.abc import Iterable

@@ -256,7 +256,7 @@ def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Pat
         lines += ["", f"![{exp.name}]({image.relative_to(report_dir).as_posix()})"]
     methods = sorted({m for r in rows for m in r.get("methods", ())})
     if methods:
-        lines += ["", f"*Intervals* (95%, the `ci` columns): " + "; ".join(intervals.METHODS[m] for m in methods) + "."]
+        lines += ["", "*Intervals* (95%, the `ci` columns): " + "; ".join(intervals.METHODS[m] for m in methods) + "."]
     if exp.name in NOTES:
         lines += ["", f"*How measured:* {NOTES[exp.name]}"]
     if exp.name in DIFFERENCES:
