@@ -293,7 +293,7 @@ def test_installing_a_package_enrols_nothing(tmp_path, site):
     assert {rec["entry"] for rec in ResultsStore(tmp_path / "r2.jsonl").values()} == {"honest"}
     r = run_cli("compete", str(comp), "--results", str(tmp_path / "r3.jsonl"), "--entry", "nope",
                 env=_env(site, "attack"))
-    assert r.code == 2 and "--entry 'nope' is not an installed strategy or manager" in r.err
+    assert r.code == 2 and "--entry 'nope' is not an installed strategy" in r.err
 
 
 def test_check_survives_the_attacks(site):
