@@ -59,6 +59,15 @@ def _catalog(validate: list[tuple[str, str, dict[str, Any]]] = [], sandbox: str 
     return cat
 
 
+def _is_file(text: str) -> bool:
+    """Whether ``text`` names an existing file; a name the system refuses (too long,
+    a NUL) is no file, and the world resolver then says what is wrong with it."""
+    try:
+        return Path(text).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def _emit_json(doc: Any) -> None:
     sys.stdout.write(json.dumps(doc) + "\n")
 
@@ -165,7 +174,7 @@ def run(
     builtins = builtin_registry()
     suite = world.rpartition(":")[0]
     need_plugins = (strategy not in builtins.entries["strategy"] or manager not in builtins.entries["manager"]
-                    or (not Path(world).is_file() and suite not in builtins.entries["suite"]))
+                    or (not _is_file(world) and suite not in builtins.entries["suite"]))
     cat = _catalog([("strategy", strategy, spec.strategy_options), ("manager", manager, spec.manager_options)],
                    sandbox, plugins=need_plugins)
     cat.check_options("strategy", strategy, spec.strategy_options)
