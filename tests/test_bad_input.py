@@ -95,7 +95,8 @@ CASES: list[tuple[Any, ...]] = [
     ("comp-repeats-huge", ["compete", "c.json"], {"c.json": _comp(suites=[{"suite": "ci-tiny", "repeats": 10**9}])},
      "repeats: Input should be less than or equal to 1000"),
     ("comp-too-many-trials", ["compete", "c.json"],
-     {"c.json": _comp(suites=[{"suite": s, "repeats": 1000} for s in ("paper-10-1.2", "paper-10-1.4", "paper-10-1.6")])},
+     {"c.json": _comp(suites=[{"suite": s, "repeats": 1000}  # 4 x 100 worlds x 1000 x the 3 built-in strategies
+                              for s in ("paper-10-1.2", "paper-10-1.4", "paper-10-1.6", "paper-10-1.8")])},
      "over the limit of 1000000 (MAX_TRIALS)"),
     ("comp-unknown-suite", ["compete", "c.json"], {"c.json": _comp(suites=[{"suite": "nope"}])}, "unknown suite 'nope'"),
     ("comp-worlds-over", ["compete", "c.json"], {"c.json": _comp(suites=[{"suite": "ci-tiny", "worlds": 999}])},
