@@ -24,7 +24,7 @@ import tempfile
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import metadata
 from typing import Any, ClassVar
 
@@ -311,16 +311,21 @@ class CatalogEntries:
 
     cat: Catalog
 
+    @cached_property
+    def _suites(self) -> Any:
+        """The referee's registry, built once: validation asks it about every suite."""
+        return referee_registry(self.cat)
+
     def names(self, kind: str) -> list[str]:
         if kind == "suite":
-            return list(referee_registry(self.cat).names("suite"))
+            return list(self._suites.names("suite"))
         return self.cat.names(kind)
 
     def builtin_names(self, kind: str) -> list[str]:
         return [n for n in self.names(kind) if kind == "suite" or self.cat.get(kind, n).plugin == BUILTIN]
 
     def suite_size(self, name: str) -> int:
-        return len(referee_registry(self.cat).get("suite", name).create())
+        return len(self._suites.get("suite", name).create())
 
     def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
         from ..options import build_options
