@@ -30,7 +30,7 @@ def test_back_option_and_determinism():
 
 
 def test_a_trial_runs_and_covers():
-    r = run_trial(TrialSpec(world="ci-tiny:3", strategy="random-walk", seed=0)).result
+    r = run_trial(TrialSpec(world="ci-tiny:3", strategy="random-walk", seed=0), load_registry()).result
     assert r.status == "ok" and r.cover_step is not None
 
 
