@@ -268,8 +268,9 @@ class _Session:
     def serve(self) -> None:
         sock = self.sock
         who_m = f"manager {self.request['manager']!r}"
+        spinner = wire.Spinner(sock, float(self.request.get("spin_s", 0.0)))
         while True:
-            frame = sock.recv(wire.MAX_FRAME)
+            frame = spinner.recv()
             if not frame:
                 return
             tag = frame[:1]

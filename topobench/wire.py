@@ -34,8 +34,11 @@ After every reply that ends the walk the contestant sends the final blob.
 from __future__ import annotations
 
 import json
+import os
+import select
 import socket
 import struct
+import time
 from typing import Any
 
 RESET, START, UPDATE, SNAP, AGAIN = b"R", b"S", b"U", b"P", b"A"
@@ -52,8 +55,63 @@ _UPDATE = struct.Struct("<Bq")
 _ACTION = struct.Struct("<q")
 
 
+SPIN_S = 100e-6  #: how long a waiting side polls before it sleeps in the kernel
+
+
 def socketpair() -> tuple[socket.socket, socket.socket]:
     return socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+
+
+def spin_window(concurrent: int) -> float:
+    """The :class:`Spinner` window for ``concurrent`` trials at once in this process.
+
+    Each trial is two processes (referee and contestant); when they outnumber
+    the CPUs this process may use, a spinning side would take CPU from a
+    working one (measured: ``compete standard`` with 2 workers on 2 CPUs ran
+    15 % slower spinning), so it sleeps at once instead.
+    """
+    return SPIN_S if 2 * concurrent <= len(os.sched_getaffinity(0)) else 0.0
+
+
+class Spinner:
+    """Waits for a frame by polling for up to :data:`SPIN_S` before sleeping.
+
+    Why: a process that blocks in ``recv`` gives its CPU up, and on a virtual
+    machine an idle CPU halts; waking it again for the peer's reply costs tens
+    of microseconds (measured here: a 60 us round trip between two idle
+    processes, 5 us when either side keeps its CPU busy), several times the
+    work of a cheap step.  So the waiting side first polls the socket for a
+    short window.  It is adaptive, like an adaptive mutex: once a wait outlasts
+    the window (a slow strategy or manager, a big N) it stops spinning, and it
+    spins again only after a blocking wait that was shorter than the window —
+    so a slow peer costs at most one window of CPU, not one per step.
+    """
+
+    def __init__(self, sock: socket.socket, window_s: float = SPIN_S) -> None:
+        self.sock = sock
+        self._poll = select.poll()
+        self._poll.register(sock.fileno(), select.POLLIN)
+        self.window = window_s
+        self.spinning = window_s > 0
+
+    def recv(self) -> bytes:
+        """The next frame: ``sock.recv`` once the socket is readable, or after the
+        window in the socket's own blocking or timeout mode."""
+        if self.spinning:
+            end = time.perf_counter() + self.window
+            poll = self._poll.poll
+            while not poll(0):
+                if time.perf_counter() > end:
+                    self.spinning = False
+                    break
+            else:
+                return self.sock.recv(MAX_FRAME)
+        if not self.window:
+            return self.sock.recv(MAX_FRAME)
+        t0 = time.perf_counter()
+        frame = self.sock.recv(MAX_FRAME)
+        self.spinning = time.perf_counter() - t0 < self.window
+        return frame
 
 
 def pack_obs(degree: int, features: tuple[float, ...] | None) -> bytes:

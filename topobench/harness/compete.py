@@ -28,7 +28,7 @@ from ..competitions.validate import check_competition
 from ..errors import InfrastructureError, InfrastructureFailures, OptionError
 from ..paths import check_output_dir, check_output_file, same_file
 from .catalog import Catalog, CatalogEntries, referee_registry
-from .executors import check_executor, run_tasks
+from .executors import check_executor, default_workers, run_tasks
 from .referee import ContestantPool
 from .isolation import Limits
 from .plan import plan
@@ -147,7 +147,7 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
     recordings = record.upfront(todo) if record else {}
-    with ContestantPool(limits.sandbox, limits.memory_mb) as boxes:
+    with ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers or default_workers()) as boxes:
         if todo:
             failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg,
                                        boxes)

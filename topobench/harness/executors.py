@@ -98,7 +98,7 @@ def _worker_state(limits: Limits, plugins: dict[str, str]) -> tuple[ContestantPo
         import atexit
 
         restrict_to_builtins()
-        pool = ContestantPool(limits.sandbox, limits.memory_mb)
+        pool = ContestantPool(limits.sandbox, limits.memory_mb, concurrent=os.cpu_count() or 1)  # a cluster: busy
         atexit.register(pool.close)
         _WORKER[key] = (pool, referee_registry(discover(sandbox=limits.sandbox)))
     return _WORKER[key]
@@ -128,7 +128,7 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
               contestants: ContestantPool | None = None) -> Iterator[tuple[Task, Outcome]]:
     """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
     own = contestants is None
-    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb)
+    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers)
     finished: queue.SimpleQueue[tuple[Future[dict[str, Any]], Task]] = queue.SimpleQueue()
     try:
         with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:

@@ -185,6 +185,7 @@ class Contestant:
 
     def __init__(self, sock: socket.socket, limits: Limits, zygote: "Zygote", request: dict[str, Any]) -> None:
         self.sock, self.zygote, self.request = sock, zygote, request
+        self.spinner = wire.Spinner(sock, request["spin_s"])
         self.step_limit = limits.step_limit_s or limits.time_limit_s
         self.time_limit = limits.time_limit_s
         self.deadline = time.monotonic() + limits.time_limit_s
@@ -213,7 +214,7 @@ class Contestant:
                                               "the contestant was killed"))
         self.sock.settimeout(timeout)
         try:
-            frame = self.sock.recv(wire.MAX_FRAME)
+            frame = self.spinner.recv()
         except socket.timeout:
             if timeout < left:
                 self._raise(TrialFault("timeout", f"no answer within the {self.step_limit:g} s per-step limit at "
@@ -566,11 +567,14 @@ class ContestantPool:
     """Zygotes per executor slot (thread) and plugin set, started on first use,
     replaced when one has died, closed together at the end."""
 
-    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048) -> None:
+    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048, concurrent: int = 1) -> None:
+        """``concurrent``: how many trials may run at once through this pool
+        (it decides whether the two sides spin while they wait, :func:`wire.spin_window`)."""
         from .sandbox import resolve
 
         self.sandbox = resolve(sandbox)
         self.memory_mb = memory_mb
+        self.spin_s = wire.spin_window(concurrent)
         self._local = threading.local()
         self._all: list[Zygote] = []
         self._lock = threading.Lock()
@@ -649,7 +653,8 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
 
     zygote = pool.zygote(plugins)
     request = {"strategy": spec.strategy, "strategy_options": spec.strategy_options, "manager": spec.manager,
-               "manager_options": spec.manager_options, "memory_mb": limits.memory_mb}
+               "manager_options": spec.manager_options, "memory_mb": limits.memory_mb,
+               "spin_s": pool.spin_s}
     try:
         conn, offset = zygote.begin(request, limits)
     except OSError:
