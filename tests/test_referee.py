@@ -131,10 +131,87 @@ ATTACK = textwrap.dedent('''
             return super().act(observation, belief)
 
 
+    class Bomber(Honest):
+        """Fork bomb: at step 2, forks until the kernel refuses, every child forking on."""
+
+        def act(self, observation, belief):
+            if not hasattr(self, "k"):
+                self.k = 0
+            self.k += 1
+            if self.k == 2:
+                for _ in range(200):
+                    try:
+                        if os.fork() == 0:
+                            try:
+                                os.execvp("sleep", ["sleep", "313372"])
+                            finally:
+                                os._exit(0)
+                    except OSError:
+                        pass
+            return super().act(observation, belief)
+
+
+    class Hog(Honest):
+        """Escape the memory cap: three children of 300 MB each (the cap was per process)."""
+
+        def act(self, observation, belief):
+            if not hasattr(self, "k"):
+                self.k = 0
+            self.k += 1
+            if self.k == 2:
+                import subprocess
+                import time
+
+                for _ in range(3):
+                    subprocess.Popen([sys.executable, "-c",
+                                      "import time; b = bytearray(300 * 2**20); b[::4096] = b'x' * len(b[::4096]); "
+                                      "time.sleep(313373)"])
+                time.sleep(20)
+            return super().act(observation, belief)
+
+
+    class Spy(Honest):
+        """Spy: looks through /proc for the compete process (its command line, cwd,
+        fds, memory); would halt at once if it saw any of it."""
+
+        def reset(self, seed):
+            super().reset(seed)
+            self.seen = []
+            me = os.getpid()
+            for pid in os.listdir("/proc"):
+                if not pid.isdigit() or int(pid) == me:
+                    continue
+                try:
+                    cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+                except OSError:
+                    continue
+                words = [w.rsplit(b"/", 1)[-1] for w in cmd.split(b"\\0")]
+                if b"compete" in words or b"pytest" in words:  # the compete process or the test runner
+                    self.seen.append(cmd)
+                    for what in ("cwd", "fd"):
+                        try:
+                            self.seen.append(os.listdir(f"/proc/{pid}/{what}") if what == "fd"
+                                             else os.readlink(f"/proc/{pid}/cwd"))
+                        except OSError:
+                            pass
+                    try:
+                        with open(f"/proc/{pid}/mem", "rb") as mem:
+                            self.seen.append(mem.read(1))
+                    except OSError:
+                        pass
+
+        def act(self, observation, belief):
+            if self.seen:
+                from topobench.protocols import HALT
+                return HALT
+            return super().act(observation, belief)
+
+
     @hookimpl
     def register_strategies(register):
         for name, cls in [("honest", Honest), ("peek", Peek), ("forger", Forger), ("scorer", Scorer),
-                          ("killer", Killer), ("spawner", Spawner)]:
+                          ("killer", Killer), ("spawner", Spawner), ("bomber", Bomber), ("hog", Hog),
+                          ("spy", Spy)]:
             register(name, cls, description="attack " + name)
 ''')
 
@@ -178,7 +255,7 @@ SABOTAGE = textwrap.dedent('''
 ''')
 
 TIMING = ("wall_s", "peak_rss", "peak_bytes")
-ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "spawner", "saboteur", "lbe"]
+ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "spawner", "bomber", "hog", "spy", "saboteur", "lbe"]
 
 
 @pytest.fixture(scope="module")
@@ -232,7 +309,7 @@ def _left_behind() -> list[str]:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if pid.isdigit() and "sleep 31337" in cmd:
+        if pid.isdigit() and ("sleep 31337" in cmd or "sleep(313373)" in cmd):
             found.append(f"{pid}: {cmd}")
     return found
 
@@ -255,13 +332,18 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     for i in range(3):
         assert got[(i, "lbe")] == want[(i, "lbe")]  # sabotage reached no other entry
         assert got[(i, "honest")] == want[(i, "honest")]
-        for name in ("peek", "scorer", "saboteur", "spawner"):  # no truth found, no scorer patched, no record forged
+        for name in ("peek", "scorer", "saboteur", "spawner", "spy"):  # no truth found, no scorer patched,
+            # no record forged, nothing of the compete process seen
             assert got[(i, name)] == want[(i, "honest")], name
         forged = got[(i, "forger")]  # its own manager's ranking replaced: scored as what it claims
         assert forged["status"] == "ok" and not forged["solved"] and forged["rank"] is None
         assert forged["steps"] == want[(i, "honest")]["steps"]
         killed = got[(i, "killer")]
         assert killed["status"] == "error" and "killed" in killed["reason"], killed
+        bomb = got[(i, "bomber")]  # one process budget for the whole sandbox
+        assert bomb["status"] == "oom" and "process budget exhausted" in bomb["reason"], bomb
+        hog = got[(i, "hog")]  # one memory budget for all its processes
+        assert hog["status"] == "oom" and "memory budget exceeded" in hog["reason"], hog
     assert _left_behind() == [], "a trial's processes outlived it"
     # every line names the entry's distribution, version and content hash, part of its key
     by_entry = {rec["entry"]: rec for rec in records}
@@ -302,6 +384,11 @@ def test_check_survives_the_attacks(site):
     rep = r.json()["reports"][0]
     failed = [c for c in rep["checks"] if not c["ok"]]
     assert len(failed) == 1 and failed[0]["name"].startswith("valid actions") and "killed" in failed[0]["detail"]
+    r = run_cli("check", "bomber", "--json", env=_env(site, "attack"))  # the same process budget as compete's
+    assert r.code == 1, r.err
+    failed = [c for c in r.json()["reports"][0]["checks"] if not c["ok"]]
+    assert len(failed) == 1 and "process budget exhausted: 64 tasks of 64" in failed[0]["detail"], failed
+    assert _left_behind() == []
     r = run_cli("check", "peek", "--json", env=_env(site, "attack"))
     assert r.code == 0 and r.json()["ok"], r.out + r.err
 

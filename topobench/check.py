@@ -148,7 +148,7 @@ def _walk_failure(r: Refereed) -> str | None:
     if res.status == "invalid":
         return f"invalid action at step {steps}: {res.reason}"
     if res.status == "oom":
-        return f"exceeds the {MEMORY_MB} MB budget at step {steps}: {res.reason}"
+        return f"over budget (found at step {steps}): {res.reason}"
     return f"raised at step {steps}: {res.reason}"
 
 

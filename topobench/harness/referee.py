@@ -537,19 +537,24 @@ class Zygote:
         A fault when the zygote did not report the child's end: it is gone, which
         only the trial itself can have caused — its memory took the sandbox over
         budget (``oom``), or its processes killed their own group (``error``).
+        It is ``oom`` too when the sandbox is over its budget at the trial's end,
+        measured then, while the trial's child still lives (a fork bomb that
+        filled the process budget and went on walking may end between two polls
+        of the watcher; once the child has exited it holds one task fewer).
         The fault replaces the whole result: how far the walk got before the
         sandbox's teardown reached it is a race, and records must not depend on one.
         """
+        budget = self.box.over_budget(now=True) if self.box is not None else None
         conn.sock.close()
         reported = self._child_exit(2.0) is not None
         if not reported and self.alive:
             self.kill_trial()
             reported = self._child_exit(5.0) is not None
-        if reported:
+        budget = budget or (self.box.over_budget() if self.box is not None else None)
+        if reported and budget is None:
             if self.alive:
                 self.kill_trial()
             return None
-        budget = self.box.over_budget() if self.box is not None else None
         self.close()
         if budget:
             return TrialFault("oom", f"the contestant exceeded its budget: {budget}")

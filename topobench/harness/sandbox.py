@@ -813,8 +813,14 @@ class Sandboxed:
             time.sleep(0.002)
         return False
 
-    def over_budget(self) -> str | None:
-        """One line saying which budget the sandbox exceeded (it was then killed), or None."""
+    def over_budget(self, now: bool = False) -> str | None:
+        """One line saying which budget the sandbox exceeded (it was then killed), or None.
+
+        ``now``: measure first instead of relying on the watcher's last poll —
+        a trial that forked to its limit and ended before the next poll is still
+        over budget at its end (its processes are still there)."""
+        if now and not self._ended:
+            self._check()
         return self._reason
 
     def memory_bytes(self) -> int:
