@@ -445,3 +445,33 @@ def test_a_worker_with_a_different_plugin_is_an_infrastructure_failure():
     assert err.value.kind == "plugin-mismatch" and "differs from the client's" in str(err.value)
     with pytest.raises(InfrastructureError, match="'nosuch' is not installed on this worker"):
         _worker_state(Limits(sandbox="process"), {"nosuch": "0" * 64})
+
+
+HANG = "import time\ntime.sleep(313374)\n"
+DIE = "import os\nos._exit(7)\n"
+
+
+def test_a_plugin_that_hangs_or_dies_at_import_is_not_loaded_and_the_rest_stands(tmp_path, site):
+    """The plugin's own fault, not infrastructure: a warning naming why, within
+    the discovery limit, the other plugins and the built-ins listed, nothing left running."""
+    more = pip_install_target(tmp_path / "site", plugin_package(tmp_path, "hang", HANG),
+                              plugin_package(tmp_path, "die", DIE))
+    env = {"PYTHONPATH": os.pathsep.join([str(more), str(site), os.environ.get("PYTHONPATH", "")]),
+           "TOPOBENCH_PLUGINS": "hang,die,attack", "TOPOBENCH_DISCOVERY_TIMEOUT": "4"}
+    r = run_cli("list", "--json", env=env)
+    assert r.code == 0, r.err
+    warnings = [line for line in r.err.splitlines() if line.startswith("topobench: warning: ")]
+    assert any("plugin 'hang' not loaded: its import and entries did not finish within 4 s "
+               "($TOPOBENCH_DISCOVERY_TIMEOUT" in w for w in warnings), r.err
+    assert any("plugin 'die' not loaded: its discovery process died" in w for w in warnings), r.err
+    assert {"honest", "lbe"} <= {e["name"] for e in r.json()["entries"] if e["kind"] == "strategy"}
+    assert {f["plugin"] for f in r.json()["failures"]} >= {"hang", "die"}
+    for pid in os.listdir("/proc"):
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            continue
+        assert b"--discover\0hang" not in cmd, "the hanging discovery outlived the command"
+    r = run_cli("list", env={**env, "TOPOBENCH_DISCOVERY_TIMEOUT": "soon"})
+    assert r.code == 2 and r.err.strip().splitlines() == [
+        "topobench: error: $TOPOBENCH_DISCOVERY_TIMEOUT must be a number of seconds in (0, 86400), not 'soon'"]

@@ -77,6 +77,7 @@ def discover(plugin: str, sock: socket.socket) -> None:
 
     frame = sock.recv(wire.MAX_FRAME)
     request = json.loads(wire.recv_blob(sock, frame, MAX_REQUEST)) if frame else {}
+    sock.sendall(wire.DONE)  # started: from here on, a hang or a death is the plugin's doing
     doc: dict[str, Any] = {"plugin": plugin, "entries": [], "failures": [], "validated": [], "suites": []}
     try:
         reg = _registry([plugin])

@@ -14,11 +14,17 @@ A plugin's suites come back as worlds in the native JSON format; each is
 checked by the world model and hashed here (the plugin's own hash is not
 trusted).  Option dicts a caller names are validated in the plugin's discovery
 process, which returns the normalised options or a one-line error.
+
+A plugin whose discovery hangs (past ``$TOPOBENCH_DISCOVERY_TIMEOUT``, 120 s
+by default), dies or answers garbage is *not loaded*, with a warning naming
+why, like one whose import raises; only a discovery process that cannot start
+at all is an infrastructure failure.
 """
 
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import tempfile
 from collections.abc import Iterable
@@ -31,11 +37,27 @@ from typing import Any, ClassVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .. import wire
-from ..errors import InfrastructureError, OptionError, TopobenchError
+from ..errors import InfrastructureError, OptionError, TopobenchError, one_line
 from ..hookspecs import PROJECT
 from ..plugins import BUILTIN, KINDS, EntryLookup, PluginConflictError, _allowlist, builtin_registry, content_hash
 
-DISCOVERY_TIMEOUT_S = 300.0  #: a first run may compile a plugin's numba code
+START_TIMEOUT_S = 60.0  #: the discovery process starting, before any plugin code runs
+DISCOVERY_TIMEOUT_S = 120.0  #: default time for a plugin's import and answers (a first run may compile numba code)
+DISCOVERY_TIMEOUT_ENV = "TOPOBENCH_DISCOVERY_TIMEOUT"
+
+
+def discovery_timeout() -> float:
+    """Seconds a plugin's import and answers may take (``$TOPOBENCH_DISCOVERY_TIMEOUT``, else 120)."""
+    raw = os.environ.get(DISCOVERY_TIMEOUT_ENV)
+    if raw is None:
+        return DISCOVERY_TIMEOUT_S
+    try:
+        value = float(raw)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value < 86400:
+        raise OptionError(f"${DISCOVERY_TIMEOUT_ENV} must be a number of seconds in (0, 86400), not {raw!r}")
+    return value
 MAX_DISCOVERY_BYTES = 256 * 2**20
 _STATE = "strategy", "manager"
 
@@ -178,7 +200,15 @@ def contestant_env() -> dict[str, str]:
     return env
 
 
-def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str) -> _DiscoveryDoc:
+def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str, timeout_s: float) -> _DiscoveryDoc:
+    """One plugin's entries, read in a sandboxed contestant process.
+
+    Two phases, so that a fault lands on the right side: until the process says
+    it has started (before any plugin code runs) a failure is infrastructure;
+    after that, a hang past ``timeout_s``, a death or a broken answer is the
+    plugin's own — it is not loaded, with a warning that says why, and the rest
+    of the catalog stands.
+    """
     from .sandbox import SandboxSpec, launch
 
     mine, theirs = wire.socketpair()
@@ -194,19 +224,38 @@ def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str) -> _Disco
             raise InfrastructureError("sandbox", f"cannot start the contestant to discover plugin {plugin!r}: "
                                       f"{exc}") from None
         theirs.close()
-        mine.settimeout(DISCOVERY_TIMEOUT_S)
+        mine.settimeout(START_TIMEOUT_S)
         try:
             wire.send_blob(mine, request)
+            started = mine.recv(wire.MAX_FRAME)
+        except OSError as exc:
+            started = b""
+            why = f"{type(exc).__name__}: {exc}"
+        else:
+            why = "it exited"
+        if started != wire.DONE:
+            tail = _tail(out.name)
+            raise InfrastructureError("sandbox", f"the contestant to discover plugin {plugin!r} did not start ({why})"
+                                      + (f"; its output ends: {tail}" if tail else "")) from None
+        mine.settimeout(timeout_s)
+        try:
             frame = mine.recv(wire.MAX_FRAME)
             if not frame:
                 raise EOFError("no answer")
             raw = wire.recv_blob(mine, frame, MAX_DISCOVERY_BYTES)
             return _DiscoveryDoc.model_validate_json(raw)
         except (OSError, EOFError, wire.WireError, ValidationError) as exc:
+            if isinstance(exc, socket.timeout):
+                reason = (f"its import and entries did not finish within {timeout_s:g} s "
+                          f"(${DISCOVERY_TIMEOUT_ENV} sets the limit)")
+            elif isinstance(exc, EOFError) or box.over_budget(now=True):
+                budget = box.over_budget()
+                reason = f"its discovery process {'exceeded its budget: ' + budget if budget else 'died'}"
+            else:
+                reason = f"its discovery answer was malformed ({type(exc).__name__}: {one_line(exc)})"
             tail = _tail(out.name)
-            reason = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-            raise InfrastructureError("sandbox", f"discovering plugin {plugin!r} failed ({reason})"
-                                      + (f"; its output ends: {tail}" if tail else "")) from None
+            return _DiscoveryDoc(plugin=plugin, entries=[], validated=[], suites=[],
+                                 failures=[(plugin, reason + (f"; its output ends: {tail}" if tail else ""))])
     finally:
         mine.close()
         if box is not None:
@@ -247,9 +296,10 @@ def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: 
     found, refused = installed_plugins() if plugins else ({}, [])
     cat.failures += refused
     request = {"validate": [list(v) for v in validate]}
+    timeout_s = discovery_timeout()
     if found:
         with ThreadPoolExecutor(max_workers=min(4, len(found))) as pool:
-            docs = list(pool.map(lambda p: _run_discovery(p, request, mode), sorted(found)))
+            docs = list(pool.map(lambda p: _run_discovery(p, request, mode, timeout_s), sorted(found)))
     else:
         docs = []
     for doc in docs:
