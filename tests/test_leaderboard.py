@@ -188,6 +188,16 @@ def test_overall_standing_is_the_mean_of_per_suite_fractions():
     assert lo < 0.45 < hi
 
 
+def test_the_board_does_not_depend_on_the_order_trials_finished_in():
+    """compete writes records as trials finish (thread scheduling); re-rendering
+    reads them in file order: both must give the same intervals, to the last digit."""
+    recs = list(ResultsStore(ROOT / "leaderboards" / "standard.results.jsonl").values())
+    want = leaderboard.build(recs, {"date": "x"})
+    shuffled = [recs[i] for i in np.random.default_rng(7).permutation(len(recs))]
+    assert leaderboard.build(shuffled, {"date": "x"}) == want
+    assert leaderboard.build(recs[::-1], {"date": "x"}) == want
+
+
 def test_unidentifiable_worlds_are_counted_per_table():
     recs = [rec("a", w, identifiable=w not in (3, 4), top_equivalent=True) for w in range(6)]
     recs += [rec("a", w, track="halting", halted=True, identifiable=True, top_equivalent=True) for w in range(3)]

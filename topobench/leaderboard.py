@@ -202,6 +202,13 @@ def _standing(rule: Rule, by_suite: dict[str, dict[tuple[str, str, str], list[tu
     return out
 
 
+def _canonical(rec: Mapping[str, Any]) -> tuple[Any, ...]:
+    """A record's place in the canonical order: the world bootstraps resample worlds
+    in the order they are grouped, so that order is fixed here, not by completion."""
+    world = rec.get("world", rec["key"])
+    return (rec["track"], rec["suite"], rec["entry"], isinstance(world, str), world, rec["key"])
+
+
 def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
           descriptions: Mapping[str, str] | None = None, rank_by: str | None = None) -> dict[str, Any]:
     """The leaderboard document from result records (one competition).
@@ -210,7 +217,7 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
     discovery step's); ``rank_by`` overrides the competition's measure (default: the
     shipped competition's ``rank_by``, else ``solved``).
     """
-    records = list(records)
+    records = sorted(records, key=_canonical)  # the order the trials finished in must not move an interval
     groups: dict[tuple[str, str], dict[tuple[str, str, str], list[tuple[Any, dict[str, Any]]]]] = defaultdict(
         lambda: defaultdict(list))
     track_recs: dict[str, list[dict[str, Any]]] = defaultdict(list)
@@ -512,6 +519,22 @@ def _md_table(cols: list[Column], rows: list[dict[str, Any]]) -> list[str]:
             + ["| " + " | ".join(c.cell(i, r) for c in cols) + " |" for i, r in enumerate(rows, 1)])
 
 
+def sandbox_line(box: dict[str, Any]) -> str:
+    """The provenance sentence for the sandbox the contestants ran in (a board's
+    reader must see when a weaker one ran, not only the JSON)."""
+    mode = box.get("mode", "?")
+    tool = f" ({box['tool']})" if box.get("tool") else ""
+    parts = [f"Sandbox: {mode}{tool}"]
+    if box.get("isolation"):
+        parts.append(str(box["isolation"]))
+    if box.get("memory_mb") is not None:
+        budget = f"one budget of {box['memory_mb']} MB and {box.get('max_procs', '?')} processes per contestant"
+        parts.append(budget + (f", enforced by {box['budget']}" if box.get("budget") else ""))
+    if box.get("network") is False:
+        parts.append("no network")
+    return "; ".join(parts) + "."
+
+
 def markdown(doc: dict[str, Any]) -> str:
     """The board as Markdown, every column shown (a document has room)."""
     env = doc["environment"]
@@ -522,7 +545,10 @@ def markdown(doc: dict[str, Any]) -> str:
              "top-eq = the top-ranked map predicts every observation the world can produce from the anchored "
              "start; rank-1 = the true map is ranked first.  Each track opens with its overall standing, then "
              "the per-suite detail; under each table, its ranking rule, interval method and columns.", "",
-             "Plugins: " + ", ".join(f"{k} {v}" for k, v in doc["plugins"].items()), "", "Suites:", ""]
+             "Plugins: " + ", ".join(f"{k} {v}" for k, v in doc["plugins"].items()), ""]
+    if env.get("sandbox"):
+        lines += [sandbox_line(env["sandbox"]), ""]
+    lines += ["Suites:", ""]
     for s, m in doc["suites"].items():
         unid = f", {m['unidentifiable']} of {m['worlds']} worlds unidentifiable" if m.get("unidentifiable") else ""
         lines.append(f"- `{s}` v{m['version']} sha256 `{m['sha256']}`{unid}")
