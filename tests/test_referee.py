@@ -472,6 +472,11 @@ def test_a_plugin_that_hangs_or_dies_at_import_is_not_loaded_and_the_rest_stands
         except OSError:
             continue
         assert b"--discover\0hang" not in cmd, "the hanging discovery outlived the command"
+    # infer with a built-in manager imports no plugin: the hanging one cannot stop it
+    log = tmp_path / "log.json"
+    log.write_text(json.dumps({"observations": [{"degree": 3}, {"degree": 2}, {"degree": 3}], "actions": [0, 1]}))
+    r = run_cli("infer", str(log), "-n", "5", "--json", env=env, timeout=60)
+    assert r.code == 0 and r.json()["hypotheses"] and "warning" not in r.err, r.err
     r = run_cli("list", env={**env, "TOPOBENCH_DISCOVERY_TIMEOUT": "soon"})
     assert r.code == 2 and r.err.strip().splitlines() == [
         "topobench: error: $TOPOBENCH_DISCOVERY_TIMEOUT must be a number of seconds in (0, 86400), not 'soon'"]

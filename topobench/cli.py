@@ -210,13 +210,21 @@ def infer(
     top: Optional[int] = typer.Option(None, "--top", min=0, help="print only the best K hypotheses"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Ranked maps for a recorded observation log."""
+    """Ranked maps for a recorded observation log.
+
+    A built-in manager runs without importing any plugin (a broken or hanging
+    one cannot stop it); a plugin's manager runs in this process — the log is
+    the caller's and no ground truth is at stake, so there is nothing to referee.
+    """
     from .harness.infer import infer as run_infer
     from .harness.infer import read_log
     from .options import parse_kv
+    from .plugins import builtin_registry
     from .reports import infer_table
 
-    reg = _registry()
+    reg = builtin_registry()
+    if manager not in reg.names("manager"):
+        reg = _registry()
     parsed = read_log(log)
     res = run_infer(parsed, manager, parse_kv(manager_option), n=n, double=double, reg=reg)
     if as_json:
