@@ -1,91 +1,144 @@
-"""Fast engine vs reference engine, feature cost and memory per hypothesis (issue 3).
+"""The fast engine against its own past: CPU-time ratios from one run (issue 15).
 
-Prints, from one run on this machine:
+The baseline is a frozen copy of the 0.3.0 fast engine
+(``benchmarks/baseline/fast_030.py``: 0.2.0's kernels plus the dispersion-norm
+option, which costs nothing when features are off) — every row copied for every
+kept child, a new store allocated each step.  Both engines replay the same
+observation logs (``replay_with``), their exports must be equal, and every
+figure is ``time.process_time`` (CPU) measured in this run.
 
-1. the speed ratio reference/fast on the same observation logs: ``paper-50-1.2``,
-   LBE p = 0.99, HMA N = 1000, walked to edge coverage (goal >= 30x);
-2. seconds per trial with features on: ``paper-30-1.6``, sigma = 8, N = 100,
-   LBE p = 0.99 to edge coverage (goal <= 2 s);
-3. bytes per held hypothesis at 50 vertices (goal <= 1 KB).
+Prints:
 
-Run: ``python benchmarks/engine.py [--worlds K]`` (default 2 worlds for 1.).
+1. the 50-node log (``paper-50-1.2:3``, LBE p = 0.99 to edge coverage, 4 358
+   steps) at N = 1000: baseline / new CPU (goal >= 8x);
+2. N = 100 000 on that log: CPU seconds and the store's peak bytes (goal
+   <= 15 s and <= 150 MB; the issue recorded 116 s and 308 MB for 0.2.0);
+3. bytes per held hypothesis at the step where the store is largest, N = 1000
+   and 10 000 (goal <= 1.2 KB);
+4. the per-step floor: N = 1 on a 5 000-step walk round a cycle (one row all
+   along), baseline and new (goal <= 3 us);
+5. features on (``paper-30-1.6``, sigma = 16, m = 4, runs that reach edge
+   coverage) at N = 100 and 1000: baseline / new (goal >= 3x);
+6. with ``--reference``: the reference engine on 1.'s log, for the ratio to it.
+
+Run: ``python benchmarks/engine.py [--reference] [--big-n 100000]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import sys
 import time
+from pathlib import Path
+from typing import Any
 
-from topobench.harness.trial import record_walk, run_trial
-from topobench.mapping.managers import replay
+import numpy as np
+
+import topobench.mapping as mapping_pkg
+from topobench.harness.trial import record_walk
+from topobench.mapping.fast import FastEngine
 from topobench.mapping.policy import Policy
-from topobench.protocols import TrialSpec
+from topobench.mapping.reference import ReferenceEngine
+from topobench.protocols import Observation, ObservationLog, TrialSpec
 
 
-def log_of(world: str, seed: int, features=None):
-    """The trial's walk to edge coverage (LBE ignores its belief, so the walk
-    is the same whatever manager runs)."""
+def _baseline() -> type:
+    """The frozen 0.3.0 engine, loaded as a module of the mapping package (its relative imports)."""
+    name = f"{mapping_pkg.__name__}.fast_030"
+    spec = importlib.util.spec_from_file_location(name, Path(__file__).parent / "baseline" / "fast_030.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod.FastEngine
+
+
+def walk(world: str, seed: int, features: dict[str, Any] | None = None) -> ObservationLog:
     spec = TrialSpec(world=world, strategy="lbe", strategy_options={"p": 0.99}, stop="cover", seed=seed,
                      features=features)
     return record_walk(spec)
 
 
-def timed(policy: Policy, engine: str, log) -> tuple[float, object]:
-    t0 = time.perf_counter()
-    sizes, _, eng = replay(policy, engine, log.observations, log.actions)
-    return time.perf_counter() - t0, eng
+def replay_with(cls: type, policy: Policy, log: ObservationLog) -> tuple[float, Any, int, float]:
+    """(CPU seconds, engine, peak store bytes, bytes per held hypothesis at that peak)."""
+    use = policy.use_features
+
+    def feats(o: Observation) -> np.ndarray | None:
+        return None if not use or o.features is None else np.asarray(o.features, dtype=float)
+
+    t0 = time.process_time()
+    eng = cls(policy, log.observations[0].degree, feats(log.observations[0]))
+    peak, per = eng.nbytes(), float(eng.nbytes())
+    for a, o in zip(log.actions, log.observations[1:]):
+        if len(eng) == 0:
+            break
+        eng.step(a, o.degree, feats(o))
+        b = eng.nbytes()
+        if b > peak and len(eng):
+            peak, per = b, b / len(eng)
+    return time.process_time() - t0, eng, peak, per
+
+
+def ratio_line(label: str, old: type, new: type, policy: Policy, log: ObservationLog, goal: str) -> float:
+    replay_with(old, Policy(n=4, use_features=policy.use_features), log)  # warm: compiled or cached kernels
+    to, eo, _, _ = replay_with(old, policy, log)
+    tn, en, _, _ = replay_with(new, policy, log)
+    assert eo.export() == en.export(), f"{label}: the engines disagree"
+    print(f"{label}: baseline {to:.3f} s, new {tn:.3f} s CPU: {to / tn:.1f}x ({goal})")
+    return to / tn
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--worlds", type=int, default=2, help="paper-50-1.2 worlds for the speed ratio")
+    ap.add_argument("--reference", action="store_true", help="also time the reference engine on the N=1000 log")
+    ap.add_argument("--big-n", type=int, default=100_000)
     args = ap.parse_args()
-    pol = Policy(n=1000)
-    timed(pol, "fast", log_of("ci-tiny:0", 0))  # compile / load the numba cache outside the timing
-    t_ref = t_fast = 0.0
-    per_hyp = float("nan")
-    steps = 0
-    for i in range(1, 1 + args.worlds):  # world 0's walk is ~9000 steps: ~10 min in the reference engine
-        log = log_of(f"paper-50-1.2:{i}", i)
-        steps += len(log.actions)
-        tf, ef = timed(pol, "fast", log)
-        tr, er = timed(pol, "reference", log)
-        assert ef.export() == er.export(), "engines disagree"
-        t_fast += tf
-        t_ref += tr
-        top = ef.export(1)
-        if top:
-            per_hyp = ef.nbytes() / len(ef)
-        print(f"paper-50-1.2:{i}: {len(log.actions)} steps; reference {tr:.2f} s, fast {tf:.3f} s, "
-              f"ratio {tr / tf:.1f}x; {len(ef)} held at the end"
-              + (f", {ef.nbytes() / len(ef):.0f} bytes/hypothesis, top model {top[0]['vertices']} vertices"
-                 if top else " (the set died out)"))
-    print(f"1. fast vs reference, paper-50-1.2, LBE 0.99, N=1000, {steps} steps: {t_ref / t_fast:.1f}x (goal >= 30x)")
+    Old = _baseline()
+    log = walk("paper-50-1.2:3", 3)
+    n_steps = len(log.actions)
+    ratio_line(f"1. paper-50-1.2:3, {n_steps} steps, N=1000", Old, FastEngine, Policy(n=1000), log, "goal >= 8x")
 
-    # Features, as trials run (LBE 0.99, HMA N = 100, omega = 2, 30-node worlds), under
-    # the default reading (trace dispersion, sigma a standard deviation).  At sigma = 4
-    # the set often dies out early, so its time says little; at sigma = 16 most runs
-    # reach edge coverage, which is the cost the goal is about.
-    for sigma in (4.0, 16.0):
-        walls, covered = [], []
+    t, eng, peak, per = replay_with(FastEngine, Policy(n=args.big_n), log)
+    print(f"2. N={args.big_n} on that log: {t:.1f} s CPU, store peak {peak / 2**20:.0f} MB, {len(eng)} held at the "
+          "end (goal <= 15 s, <= 150 MB)")
+
+    for n in (1000, 10_000):
+        _, _, peak, per = replay_with(FastEngine, Policy(n=n), log)
+        _, _, opeak, oper = replay_with(Old, Policy(n=n), log)
+        print(f"3. N={n}: {per:.0f} bytes per held hypothesis at the store's peak ({peak / 2**20:.1f} MB); "
+              f"baseline {oper:.0f} bytes ({opeak / 2**20:.1f} MB) (goal <= 1200)")
+
+    ring = ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)
+    floors = []
+    for cls in (Old, FastEngine):
+        replay_with(cls, Policy(n=1), ring)
+        t = min(replay_with(cls, Policy(n=1), ring)[0] for _ in range(3))
+        floors.append(1e6 * t / 5000)
+    print(f"4. per-step floor (N=1, one row): baseline {floors[0]:.1f} us, new {floors[1]:.1f} us (goal <= 3 us)")
+
+    for n in (100, 1000):
+        covered = 0
+        t_old = t_new = 0.0
         for i in range(8):
-            spec = TrialSpec(world=f"paper-30-1.6:{i}", strategy="lbe", strategy_options={"p": 0.99}, manager="hma",
-                             manager_options={"n": 100, "use_features": True}, seed=i,
-                             features={"sigma": sigma, "m": 4})
-            t0 = time.perf_counter()
-            r = run_trial(spec).result
-            walls.append(time.perf_counter() - t0)
-            if r.cover_step is not None and r.status == "ok":
-                covered.append((walls[-1], r.steps))
-        line = f"   sigma={sigma:g}: {len(covered)}/8 runs reached edge coverage"
-        if covered:
-            line += (f", {sum(w for w, _ in covered) / len(covered):.2f} s per such trial "
-                     f"({sum(n for _, n in covered) / len(covered):.0f} steps)")
-        print(line + f"; {sum(walls) / len(walls):.2f} s per trial as run")
-    print("2. features on, 30 nodes, N=100: the per-trial times above (goal <= 2 s per trial)")
-    row = lambda v, d: v * d * 2 + v + 2 * (d + 1) + 16  # noqa: E731  part int16, deg int8, tpd int16, 4 int32
-    print(f"3. bytes per held hypothesis: {per_hyp:.0f} measured at the end of the last 50-vertex run (rows are as "
-          f"wide as the widest model held); a row at 50 vertices of degree <= 8: {row(51, 8)} (goal <= 1024)")
+            flog = walk(f"paper-30-1.6:{i}", i, {"sigma": 16.0, "m": 4})
+            pol = Policy(n=n, use_features=True, omega=2.0)
+            if i == 0:
+                replay_with(Old, Policy(n=4, use_features=True), flog)
+                replay_with(FastEngine, Policy(n=4, use_features=True), flog)
+            to, eo, _, _ = replay_with(Old, pol, flog)
+            tn, en, _, _ = replay_with(FastEngine, pol, flog)
+            assert eo.export() == en.export(), "features: the engines disagree"
+            if len(en):
+                covered += 1
+                t_old += to
+                t_new += tn
+        print(f"5. features on, paper-30-1.6, N={n}, {covered}/8 runs surviving to edge coverage: baseline "
+              f"{t_old:.2f} s, new {t_new:.2f} s CPU: {t_old / t_new:.1f}x (goal >= 3x)")
+
+    if args.reference:
+        ratio_line("6. reference vs new, the N=1000 log", ReferenceEngine, FastEngine, Policy(n=1000), log,
+                   "against the reference engine")
 
 
 if __name__ == "__main__":

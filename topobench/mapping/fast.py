@@ -126,30 +126,32 @@ def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
 
 
 @njit(cache=True)
-def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
+def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
                   cnt, fsum, fout, lam, plam, f, w1, w2, omega, norm,
                   b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair):
-    """Pass 1: score every candidate of every parent as blocks; returns the block count."""
-    H = nv.shape[0]
+    """Pass 1: score every candidate of every parent as blocks; returns the block count.
+    Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank."""
+    H = slot.shape[0]
     vmax = deg.shape[1]
     newlam = np.empty(1)
     newpair = np.empty(vmax + 1)
     nb = 0
     for h in range(H):
-        v = posv[h]
-        dv = deg[h, v]
-        p = (posr[h] + r) % dv
-        e = part[h, v, p]
-        x = nv[h]
-        y = npend[h]
+        row = slot[h]
+        v = posv[row]
+        dv = deg[row, v]
+        p = (posr[row] + r) % dv
+        e = part[row, v, p]
+        x = nv[row]
+        y = npend[row]
         if e >= 0:
             w = e // STRIDE
-            if deg[h, w] != d:
+            if deg[row, w] != d:
                 continue
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
             if use_feat:
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair, norm)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
             else:
                 b_theta[nb] = 1.0
@@ -157,32 +159,32 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
             continue
         if use_feat:
             for w in range(x):
-                if deg[h, w] != d:
+                if deg[row, w] != d:
                     continue
-                if not multigraph and (w == v or _is_neighbour(part, h, v, dv, w)):
+                if not multigraph and (w == v or _is_neighbour(part, row, v, dv, w)):
                     continue
-                c = _pend(part, h, w, d) - (1 if w == v else 0)
+                c = _pend(part, row, w, d) - (1 if w == v else 0)
                 if c <= 0:
                     continue
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, w, f, newlam, newpair, norm)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
-            c = tpd[h, d] if d < tpd.shape[1] else 0
+            c = tpd[row, d] if d < tpd.shape[1] else 0
             if multigraph:
                 if dv == d:
                     c -= 1  # the port being left cannot join itself
             else:
                 if dv == d:
-                    c -= _pend(part, h, v, dv)
+                    c -= _pend(part, row, v, dv)
                 for q in range(dv):
-                    eq = part[h, v, q]
+                    eq = part[row, v, q]
                     if eq >= 0:
                         u = eq // STRIDE
-                        if deg[h, u] == d:
-                            c -= _pend(part, h, u, d)
+                        if deg[row, u] == d:
+                            c -= _pend(part, row, u, d)
             if c > 0:
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = -1; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2; b_theta[nb] = 1.0
@@ -190,7 +192,7 @@ def _count_blocks(nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_f
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
         if use_feat:
-            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, h, x, x, f, newlam, newpair, norm)
+            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
         else:
             b_theta[nb] = 1.0
@@ -239,173 +241,258 @@ def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest):
 
 
 @njit(cache=True)
-def _copy_row(src_h, dst_h, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt, fsum, fout, lam, plam, theta,
-              o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
-    o_nv[dst_h] = nv[src_h]; o_npend[dst_h] = npend[src_h]
-    o_posv[dst_h] = posv[src_h]; o_posr[dst_h] = posr[src_h]
-    vc = min(o_deg.shape[1], deg.shape[1])
-    o_deg[dst_h, :vc] = deg[src_h, :vc]
-    o_part[dst_h, :vc] = part[src_h, :vc]
-    o_tpd[dst_h] = tpd[src_h]
-    if use_feat:
-        k = nv[src_h]
-        o_cnt[dst_h, :k] = cnt[src_h, :k]
-        o_fsum[dst_h, :k] = fsum[src_h, :k]
-        o_fout[dst_h, :k] = fout[src_h, :k]
-        o_lam[dst_h, :k] = lam[src_h, :k]
-        o_plam[dst_h, :k, :k] = plam[src_h, :k, :k]
-        o_theta[dst_h] = theta[src_h]
-
-
-@njit(cache=True)
-def _assign_features(h, w, f, th, lam_w, pair_w, o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
-    """Add observation ``f`` to vertex ``w`` of output row ``h``; its new dispersions
+def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam, theta):
+    """Add observation ``f`` to vertex ``w`` of row ``h``; its new dispersions
     ``lam_w`` and ``pair_w[j]`` were computed in pass 1."""
     m = f.shape[0]
-    o_cnt[h, w] += 1
+    cnt[h, w] += 1
     for a in range(m):
-        o_fsum[h, w, a] += f[a]
+        fsum[h, w, a] += f[a]
         for b in range(m):
-            o_fout[h, w, a, b] += f[a] * f[b]
-    o_lam[h, w] = lam_w
-    for j in range(o_nv[h]):
+            fout[h, w, a, b] += f[a] * f[b]
+    lam[h, w] = lam_w
+    for j in range(nv[h]):
         if j == w:
             continue
-        o_plam[h, w, j] = pair_w[j]
-        o_plam[h, j, w] = pair_w[j]
-    o_theta[h] = th
+        plam[h, w, j] = pair_w[j]
+        plam[h, j, w] = pair_w[j]
+    theta[h] = th
 
 
 @njit(cache=True)
 def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, multigraph, use_feat, f,
-                 nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta,
-                 o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta):
-    """Pass 3: write the kept candidates, in rank order, into the output rows."""
+                 slot, new_slot, nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta):
+    """Pass 3: write the kept candidates, in rank order; ``new_slot[i]`` is the row of the
+    i-th.  Returns (candidates written, rows copied).
+
+    The first kept child of each parent takes over the parent's row in place (a
+    follow, three in four kept children, is then two integers instead of a row
+    copy); its other children are copies in rows that no parent of a kept child
+    uses.  All copies are made first, then every child row is changed from its
+    own contents (a copy's are its parent's; a parent is unchanged until its
+    own child's turn).  The store must have at least as many rows as kept
+    candidates.  Helpers with many array arguments cost ~160 ns a call here
+    (reference counts), so the per-child work is written out in the loops.
+    """
+    H = slot.shape[0]
+    cap = nv.shape[0]
+    busy = np.zeros(cap, np.bool_)
+    for b in range(nb):
+        if take[b] > 0:
+            busy[slot[b_par[b]]] = True
+    free = np.empty(cap, np.int64)
+    nfree = 0
+    for q in range(cap - 1, -1, -1):  # popped from the end: rows in ascending order
+        if not busy[q]:
+            free[nfree] = q
+            nfree += 1
+    taken = np.zeros(H, np.bool_)
+    total = new_slot.shape[0]
+    c_b = np.empty(total, np.int64)
+    c_w = np.empty(total, np.int64)
+    c_s = np.empty(total, np.int64)
     out = 0
-    for i in range(nb):
+    copies = 0
+    for i in range(nb):  # pass 3a: where each child goes; copies
         b = order[i]
         k = take[b]
         if k == 0:
             continue
         h = b_par[b]
+        src = slot[h]
+        v = posv[src]
+        dv = deg[src, v]
+        p = (posr[src] + r) % dv
+        kind = b_kind[b]
+        w_lo = b_w[b]
+        w_hi = b_w[b] + 1
+        if kind == JOIN and b_w[b] < 0:
+            w_lo = 0
+            w_hi = nv[src]
+        for w in range(w_lo, w_hi):
+            if k == 0:
+                break
+            if kind == JOIN:
+                if deg[src, w] != d:
+                    continue
+                if not multigraph and (w == v or _is_neighbour(part, src, v, dv, w)):
+                    continue
+            for s in range(d if kind == JOIN else 1):
+                if k == 0:
+                    break
+                if kind == JOIN:
+                    if part[src, w, s] != PENDING or (w == v and s == p):
+                        continue
+                else:
+                    s = b_s[b]
+                if not taken[h]:
+                    taken[h] = True
+                    dst = src
+                else:
+                    nfree -= 1
+                    dst = free[nfree]
+                    copies += 1
+                    x = nv[src]  # the parent's real vertices: a reused row's stale tail is never read
+                    nv[dst] = x
+                    npend[dst] = npend[src]
+                    posv[dst] = posv[src]
+                    posr[dst] = posr[src]
+                    deg[dst, :x] = deg[src, :x]
+                    part[dst, :x] = part[src, :x]
+                    tpd[dst] = tpd[src]
+                    if use_feat:
+                        cnt[dst, :x] = cnt[src, :x]
+                        fsum[dst, :x] = fsum[src, :x]
+                        fout[dst, :x] = fout[src, :x]
+                        lam[dst, :x] = lam[src, :x]
+                        plam[dst, :x, :x] = plam[src, :x, :x]
+                        theta[dst] = theta[src]
+                new_slot[out] = dst
+                c_b[out] = b
+                c_w[out] = w
+                c_s[out] = s
+                out += 1
+                k -= 1
+    for i in range(out):  # pass 3b: each child from its row's own (its parent's) contents
+        h = new_slot[i]
+        b = c_b[i]
+        kind = b_kind[b]
+        w = c_w[i]
+        s = c_s[i]
         v = posv[h]
         dv = deg[h, v]
         p = (posr[h] + r) % dv
-        kind = b_kind[b]
-        if kind == FOLLOW:
-            _copy_row(h, out, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt, fsum, fout, lam, plam, theta,
-                      o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
-            o_posv[out] = b_w[b]; o_posr[out] = b_s[b]
-            if use_feat:
-                _assign_features(out, b_w[b], f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
-            out += 1
-        elif kind == NEW:
-            _copy_row(h, out, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt, fsum, fout, lam, plam, theta,
-                      o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
+        if kind == NEW:
             x = nv[h]
-            o_deg[out, x] = d
-            o_part[out, x, 0] = v * STRIDE + p
-            for s in range(1, d):
-                o_part[out, x, s] = PENDING
-            o_part[out, v, p] = x * STRIDE
-            o_nv[out] = x + 1
-            o_npend[out] = npend[h] + d - 2
-            o_tpd[out, dv] -= 1
-            o_tpd[out, d] += d - 1
-            o_posv[out] = x; o_posr[out] = 0
+            deg[h, x] = d
+            part[h, x, 0] = v * STRIDE + p
+            for q in range(1, d):
+                part[h, x, q] = PENDING
+            for q in range(d, part.shape[2]):
+                part[h, x, q] = ABSENT
+            part[h, v, p] = x * STRIDE
+            nv[h] = x + 1
+            npend[h] += d - 2
+            tpd[h, dv] -= 1
+            tpd[h, d] += d - 1
+            w = x
+            s = 0
             if use_feat:
-                o_cnt[out, x] = 0
-                o_fsum[out, x] = 0.0
-                o_fout[out, x] = 0.0
-                _assign_features(out, x, f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
-            out += 1
-        else:
-            w_lo = 0
-            w_hi = nv[h]
-            if b_w[b] >= 0:
-                w_lo = b_w[b]
-                w_hi = b_w[b] + 1
-            for w in range(w_lo, w_hi):
-                if k == 0:
-                    break
-                if deg[h, w] != d:
-                    continue
-                if not multigraph and (w == v or _is_neighbour(part, h, v, dv, w)):
-                    continue
-                for s in range(d):
-                    if k == 0:
-                        break
-                    if part[h, w, s] != PENDING or (w == v and s == p):
-                        continue
-                    _copy_row(h, out, nv, npend, posv, posr, deg, part, tpd, use_feat, cnt, fsum, fout, lam, plam,
-                              theta, o_nv, o_npend, o_posv, o_posr, o_deg, o_part, o_tpd, o_cnt, o_fsum, o_fout,
-                              o_lam, o_plam, o_theta)
-                    o_part[out, v, p] = w * STRIDE + s
-                    o_part[out, w, s] = v * STRIDE + p
-                    o_npend[out] = npend[h] - 2
-                    o_tpd[out, dv] -= 1
-                    o_tpd[out, d] -= 1
-                    o_posv[out] = w; o_posr[out] = s
-                    if use_feat:
-                        _assign_features(out, w, f, b_theta[b], b_lam[b], b_pair[b], o_nv, o_cnt, o_fsum, o_fout, o_lam, o_plam, o_theta)
-                    out += 1
-                    k -= 1
-    return out
+                cnt[h, x] = 0
+                fsum[h, x] = 0.0
+                fout[h, x] = 0.0
+        elif kind == JOIN:
+            part[h, v, p] = w * STRIDE + s
+            part[h, w, s] = v * STRIDE + p
+            npend[h] -= 2
+            tpd[h, dv] -= 1
+            tpd[h, d] -= 1
+        posv[h] = w
+        posr[h] = s
+        if use_feat:
+            _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], nv, cnt, fsum, fout, lam, plam, theta)
+    return out, copies
 
 
 class Store:
-    """The held hypotheses of one level as arrays (row order = rank order)."""
+    """The held hypotheses as rows of arrays, kept from step to step.
+
+    ``slot[i]`` is the row of the hypothesis ranked ``i`` (rank order is not
+    row order: children take over their parents' rows).  Rows are allocated
+    once and grown geometrically; rows past ``len(slot)`` or not in it are free.
+    """
 
     FIELDS = ("nv", "npend", "posv", "posr", "deg", "part", "tpd", "cnt", "fsum", "fout", "lam", "plam", "theta")
 
-    def __init__(self, h: int, vcap: int, dcap: int, m: int) -> None:
+    def __init__(self, rows: int, vcap: int, dcap: int, m: int) -> None:
         self.vcap, self.dcap, self.m = vcap, dcap, m
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
-        self.nv = np.zeros(h, np.int32)
-        self.npend = np.zeros(h, np.int32)
-        self.posv = np.zeros(h, np.int32)
-        self.posr = np.zeros(h, np.int32)
-        self.deg = np.zeros((h, vcap), np.int8)
-        self.part = np.full((h, vcap, dcap), ABSENT, pdt)
-        self.tpd = np.zeros((h, dcap + 1), np.int16)
+        self.nv = np.zeros(rows, np.int32)
+        self.npend = np.zeros(rows, np.int32)
+        self.posv = np.zeros(rows, np.int32)
+        self.posr = np.zeros(rows, np.int32)
+        self.deg = np.zeros((rows, vcap), np.int8)
+        self.part = np.full((rows, vcap, dcap), ABSENT, pdt)
+        self.tpd = np.zeros((rows, dcap + 1), np.int16)
         fv = vcap if m else 1
         mm = max(m, 1)
-        self.cnt = np.zeros((h if m else 1, fv), np.int32)
-        self.fsum = np.zeros((h if m else 1, fv, mm))
-        self.fout = np.zeros((h if m else 1, fv, mm, mm))
-        self.lam = np.zeros((h if m else 1, fv))
-        self.plam = np.zeros((h if m else 1, fv, fv))
-        self.theta = np.ones(h if m else 1)
+        fr = rows if m else 1
+        self.cnt = np.zeros((fr, fv), np.int32)
+        self.fsum = np.zeros((fr, fv, mm))
+        self.fout = np.zeros((fr, fv, mm, mm))
+        self.lam = np.zeros((fr, fv))
+        self.plam = np.zeros((fr, fv, fv))
+        self.theta = np.ones(fr)
+        self.slot = np.zeros(min(rows, 1), np.int64)
 
     def __len__(self) -> int:
+        return int(self.slot.shape[0])
+
+    @property
+    def rows(self) -> int:
         return int(self.nv.shape[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         return tuple(getattr(self, k) for k in self.FIELDS)
 
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in self.arrays())
+        return sum(a.nbytes for a in self.arrays()) + self.slot.nbytes
 
-    def grown(self, vcap: int, dcap: int) -> "Store":
-        """A copy with room for ``vcap`` vertices of degree up to ``dcap``."""
-        new = Store(len(self), vcap, dcap, self.m)
-        ov, od = self.vcap, self.dcap
-        new.nv[:], new.npend[:], new.posv[:], new.posr[:] = self.nv, self.npend, self.posv, self.posr
-        new.deg[:, :ov] = self.deg
-        new.part[:, :ov, :od] = self.part
-        new.tpd[:, : od + 1] = self.tpd
+    def held(self, field: str) -> np.ndarray:
+        """``field`` of the held hypotheses, in rank order."""
+        return getattr(self, field)[self.slot]
+
+    def resized(self, rows: int, vcap: int, dcap: int, compact: bool = False) -> "Store":
+        """A copy with ``rows`` rows of room for ``vcap`` vertices of degree up to
+        ``dcap``.  ``compact``: the held rows only, gathered in rank order (so
+        ``rows`` may be as few as the held ones); else every row where it was."""
+        new = Store(rows, vcap, dcap, self.m)
+        src = self.slot if compact else slice(None)
+        n = len(self) if compact else self.rows
+        ov, od = min(self.vcap, vcap), self.dcap
+        new.nv[:n], new.npend[:n], new.posv[:n], new.posr[:n] = (self.nv[src], self.npend[src], self.posv[src],
+                                                                 self.posr[src])
+        new.deg[:n, :ov] = self.deg[src, :ov]
+        new.part[:n, :ov, :od] = self.part[src, :ov]
+        new.tpd[:n, : od + 1] = self.tpd[src]
         if self.m:
-            new.cnt[:, :ov] = self.cnt
-            new.fsum[:, :ov] = self.fsum
-            new.fout[:, :ov] = self.fout
-            new.lam[:, :ov] = self.lam
-            new.plam[:, :ov, :ov] = self.plam
-            new.theta[:] = self.theta
+            new.cnt[:n, :ov] = self.cnt[src, :ov]
+            new.fsum[:n, :ov] = self.fsum[src, :ov]
+            new.fout[:n, :ov] = self.fout[src, :ov]
+            new.lam[:n, :ov] = self.lam[src, :ov]
+            new.plam[:n, :ov, :ov] = self.plam[src, :ov, :ov]
+            new.theta[:n] = self.theta[src]
+        new.slot = np.arange(n, dtype=np.int64) if compact else self.slot.copy()
         return new
 
 
 def _round_up(x: int, k: int = 8) -> int:
     return (x + k - 1) // k * k
+
+
+class _Blocks:
+    """Pass 1's block arrays, kept and grown geometrically (not allocated per step)."""
+
+    def __init__(self) -> None:
+        self.size, self.width, self.feat = 0, 0, False
+
+    def ensure(self, size: int, width: int, feat: bool) -> "_Blocks":
+        if size > self.size or (feat and width > self.width) or feat != self.feat:
+            size = max(size, 2 * self.size, 64) if size > self.size else self.size
+            width = max(width, 2 * self.width) if feat else 1
+            self.size, self.width, self.feat = size, width, feat
+            self.par = np.empty(size, np.int64)
+            self.kind = np.empty(size, np.int8)
+            self.w = np.empty(size, np.int64)
+            self.s = np.empty(size, np.int64)
+            self.count = np.empty(size, np.int64)
+            self.x = np.empty(size, np.int64)
+            self.y = np.empty(size, np.int64)
+            self.theta = np.empty(size)
+            self.weight = np.empty(size)
+            self.lam = np.empty(size if feat else 1)
+            self.pair = np.empty((size, width) if feat else (1, 1))
+        return self
 
 
 class FastEngine:
@@ -429,6 +516,8 @@ class FastEngine:
             st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm)
             st.theta[0] = 1.0
         self.store = st
+        self._blocks = _Blocks()
+        self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
 
     @staticmethod
     def _check_degree(d: int) -> None:
@@ -440,46 +529,49 @@ class FastEngine:
         pol = self.policy
         st = self.store
         use_feat = bool(st.m)
-        need_v = int(st.nv.max(initial=0)) + 1
-        if need_v > st.vcap or d > st.dcap:
-            st = st.grown(max(st.vcap, _round_up(need_v + 4)), max(st.dcap, d))
         H = len(st)
+        need_v = int(st.held("nv").max(initial=0)) + 1
+        if need_v > st.vcap or d > st.dcap:  # wider by half: models grow a vertex at a time
+            st = self.store = st.resized(st.rows, max(st.vcap + st.vcap // 2, _round_up(need_v + 4)), max(st.dcap, d))
         maxb = H * ((st.vcap + 1) if use_feat else 2)
-        b_par = np.empty(maxb, np.int64)
-        b_kind = np.empty(maxb, np.int8)
-        b_w = np.empty(maxb, np.int64)
-        b_s = np.empty(maxb, np.int64)
-        b_count = np.empty(maxb, np.int64)
-        b_x = np.empty(maxb, np.int64)
-        b_y = np.empty(maxb, np.int64)
-        b_theta = np.empty(maxb)
-        b_weight = np.empty(maxb)
-        b_lam = np.empty(maxb if use_feat else 1)
-        b_pair = np.empty((maxb, st.vcap + 1) if use_feat else (1, 1))
+        bl = self._blocks.ensure(maxb, st.vcap + 1, use_feat)
         fv = np.zeros(max(st.m, 1)) if f is None or not use_feat else np.asarray(f, dtype=float)
-        nb = _count_blocks(st.nv, st.npend, st.posv, st.posr, st.deg, st.part, st.tpd, r, d, pol.multigraph,
+        nb = _count_blocks(st.slot, st.nv, st.npend, st.posv, st.posr, st.deg, st.part, st.tpd, r, d, pol.multigraph,
                            use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega, pol.norm,
-                           b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
-        n_cand = int(b_count[:nb].sum())
-        held_smallest = int(st.nv[:H].min()) if pol.dst_smallest == "held" and H else -1
-        order, take, total = _select(nb, b_x, b_count, b_weight, pol.keep, pol.n, pol.gamma, pol.c, held_smallest)
+                           bl.par, bl.kind, bl.w, bl.s, bl.count, bl.x, bl.y, bl.theta, bl.weight, bl.lam, bl.pair)
+        n_cand = int(bl.count[:nb].sum())
+        held_smallest = int(st.held("nv").min()) if pol.dst_smallest == "held" and H else -1
+        order, take, total = _select(nb, bl.x, bl.count, bl.weight, pol.keep, pol.n, pol.gamma, pol.c, held_smallest)
         if pol.keep in (KEEP_ALL, KEEP_DST) and total > pol.cap:
             raise TreeTooLargeError(
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
                 "raise cap or use the hma manager with a bounded n"
             )
-        # Rows are as wide as the largest kept model plus one vertex (room for the
-        # next step's new vertex), so memory per hypothesis tracks the models held,
-        # not the largest model ever seen.
-        kept = take[:nb] > 0
-        vcap = int(b_x[:nb][kept].max()) + 1 if total else st.vcap
-        out = Store(int(total), vcap, st.dcap, st.m)
-        written = _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, pol.multigraph,
-                               use_feat, fv,
-                               *st.arrays(), *out.arrays())
+        total = int(total)
+        if total > st.rows:  # geometric growth by a quarter: amortised O(1) per row, little slack
+            st = self.store = st.resized(max(total, st.rows + st.rows // 4), st.vcap, st.dcap)
+        new_slot = np.empty(total, np.int64)
+        written, self.copies = _materialise(order, take, nb, bl.par, bl.kind, bl.w, bl.s, bl.theta, bl.lam, bl.pair, r, d,
+                               pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
         assert written == total, (written, total)
-        self.store = out
+        st.slot = new_slot
+        self._trim()
         return n_cand
+
+    def _trim(self) -> None:
+        """Give memory back when the held set is far smaller than the store: rows
+        (fewer than a quarter are held) or width (the widest held model fills less
+        than a third of a row), so memory follows the models held as the set
+        changes; the margins keep a set whose size swings from step to step (top-N
+        levels often do) from being copied back and forth."""
+        st = self.store
+        H = len(st)
+        widest = int(st.held("nv").max(initial=0)) + 1
+        rows_slack = st.rows > 4 * max(H, 64)
+        width_slack = st.vcap > 3 * _round_up(widest + 4)
+        if rows_slack or width_slack:
+            self.store = st.resized(max(2 * H, 1), 2 * _round_up(widest + 4) if width_slack else st.vcap, st.dcap,
+                                    compact=True)
 
     def __len__(self) -> int:
         return len(self.store)
@@ -491,7 +583,7 @@ class FastEngine:
         return rank_of_row(self.store, hyp)
 
     def has_closed(self) -> bool:
-        return bool((self.store.npend == 0).any())
+        return bool((self.store.held("npend") == 0).any())
 
     def export(self, limit: int | None = None) -> list[dict]:
         st = self.store
@@ -500,21 +592,22 @@ class FastEngine:
 
 
 def rank_of_row(st: Store, hyp: dict) -> int | None:
-    """1-based rank of the row equal to ``hyp`` (export format), or None.  Rows are
-    pre-filtered on their counts and position so only a few are exported."""
+    """1-based rank of the hypothesis equal to ``hyp`` (export format), or None.
+    Hypotheses are pre-filtered on their counts and position so only a few are exported."""
     from ..harness.lineage import same_map
 
     v, r = hyp["position"]
-    cand = np.flatnonzero((st.nv == hyp["vertices"]) & (st.npend == hyp["pending"]) & (st.posv == v)
-                          & (st.posr == r))
+    cand = np.flatnonzero((st.held("nv") == hyp["vertices"]) & (st.held("npend") == hyp["pending"])
+                          & (st.held("posv") == v) & (st.held("posr") == r))
     for h in cand:
         if same_map(hyp, export_row(st, int(h))):
             return int(h) + 1
     return None
 
 
-def export_row(st: Store, h: int) -> dict:
-    """One row in the reference engine's export format (see ``reference.export_hyp``)."""
+def export_row(st: Store, rank: int) -> dict:
+    """The hypothesis ranked ``rank`` in the reference engine's export format (see ``reference.export_hyp``)."""
+    h = int(st.slot[rank])
     nv = int(st.nv[h])
     degrees = [int(x) for x in st.deg[h, :nv]]
     edges, pending = [], []
