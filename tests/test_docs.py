@@ -297,7 +297,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
     from topobench.check import STEP_TIMEOUT
     from topobench.competitions import MAX_REPEATS
     from topobench.competitions.validate import MAX_TRIALS
-    from topobench.harness import sandbox
+    from topobench.harness import catalog, sandbox
     from topobench.intervals import clopper_pearson
     from topobench.mapping.managers import MAX_RECOVER_N, HMAOptions
     from topobench.protocols import FeatureSettings
@@ -397,6 +397,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (contrib, "The budget is a cgroup v2 where", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),
         (contrib, "without cgroup v2,", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),
         (contrib, "every 0.1 s", lambda: sandbox.POLL_S == 0.1),
+        (contrib, "120 s by default: room for a first numba compile", lambda: catalog.DISCOVERY_TIMEOUT_S == 120.0),
         (contrib, "Exit status 0 means pass", lambda: _asserted_in(
             "tests/test_plugins.py::test_check_passes_the_builtins", "r.code == 0")),
         (contrib, "(HMA, N = 100)", lambda: hma_n),

@@ -56,6 +56,7 @@ _ACTION = struct.Struct("<q")
 
 
 SPIN_S = 100e-6  #: how long a waiting side polls before it sleeps in the kernel
+NO_SPIN_ENV = "TOPOBENCH_NO_SPIN"  #: set: never spin (the machine's CPUs are busy with other work)
 
 
 def socketpair() -> tuple[socket.socket, socket.socket]:
@@ -70,7 +71,7 @@ def spin_window(concurrent: int) -> float:
     working one (measured: ``compete standard`` with 2 workers on 2 CPUs ran
     15 % slower spinning), so it sleeps at once instead.
     """
-    return SPIN_S if 2 * concurrent <= len(os.sched_getaffinity(0)) else 0.0
+    return SPIN_S if 2 * concurrent <= len(os.sched_getaffinity(0)) and os.environ.get(NO_SPIN_ENV) is None else 0.0
 
 
 class Spinner:
