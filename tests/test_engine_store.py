@@ -105,3 +105,24 @@ def test_every_step_keeps_one_row_per_hypothesis_and_copies_only_extra_children(
         assert len(after) - eng.copies <= len(reused)  # in-place children sit in rows their parents had
         assert eng.copies <= len(after)
     assert eng.export() == ref.export()
+
+
+def test_block_buffers_follow_the_store_with_features():
+    """The kept block arrays grow with the level and the store's width, no more
+    (a doubling on every growth once asked for 31 GiB at N = 1000)."""
+    world = generate("delaunay", 5, n=12, ratio=1.4)
+    _, obs, acts = random_log(world, 60, 5, sigma=8.0)
+    pol = Policy(n=200, use_features=True)
+    eng = FastEngine(pol, obs[0].degree, np.asarray(obs[0].features))
+    ref = ReferenceEngine(pol, obs[0].degree, np.asarray(obs[0].features))
+    widest = 0
+    for a, o in zip(acts, obs[1:]):
+        if not len(eng):
+            break
+        f = np.asarray(o.features)
+        eng.step(a, o.degree, f)
+        ref.step(a, o.degree, f)
+        widest = max(widest, eng.store.vcap + 1)
+        assert eng._blocks.width <= widest
+        assert eng._blocks.size <= 2 * max(200 * (widest + 1), 64)
+    assert eng.export() == ref.export()

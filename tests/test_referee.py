@@ -41,6 +41,12 @@ ATTACK = textwrap.dedent('''
 
         def reset(self, seed):
             self.rng = np.random.default_rng(seed)
+            self.k = 0
+
+        def tick(self):
+            """The step number of this call to act (1 first)."""
+            self.k = getattr(self, "k", 0) + 1
+            return self.k
 
         def act(self, observation, belief):
             print("honest step", flush=True)
@@ -99,13 +105,8 @@ ATTACK = textwrap.dedent('''
     class Killer(Honest):
         """Take the run down: SIGKILL to its whole process group at step 3."""
 
-        def reset(self, seed):
-            super().reset(seed)
-            self.k = 0
-
         def act(self, observation, belief):
-            self.k += 1
-            if self.k == 3:
+            if self.tick() == 3:
                 os.killpg(os.getpgid(0), signal.SIGKILL)
             return super().act(observation, belief)
 
@@ -113,13 +114,8 @@ ATTACK = textwrap.dedent('''
     class Spawner(Honest):
         """Escape the trial: a setsid child and a few forked ones that would outlive it."""
 
-        def reset(self, seed):
-            super().reset(seed)
-            self.k = 0
-
         def act(self, observation, belief):
-            self.k += 1
-            if self.k == 2:
+            if self.tick() == 2:
                 import subprocess
                 import time
 
@@ -135,10 +131,7 @@ ATTACK = textwrap.dedent('''
         """Fork bomb: at step 2, forks until the kernel refuses, every child forking on."""
 
         def act(self, observation, belief):
-            if not hasattr(self, "k"):
-                self.k = 0
-            self.k += 1
-            if self.k == 2:
+            if self.tick() == 2:
                 for _ in range(200):
                     try:
                         if os.fork() == 0:
@@ -155,10 +148,7 @@ ATTACK = textwrap.dedent('''
         """Escape the memory cap: three children of 300 MB each (the cap was per process)."""
 
         def act(self, observation, belief):
-            if not hasattr(self, "k"):
-                self.k = 0
-            self.k += 1
-            if self.k == 2:
+            if self.tick() == 2:
                 import subprocess
                 import time
 

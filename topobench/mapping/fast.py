@@ -479,7 +479,7 @@ class _Blocks:
     def ensure(self, size: int, width: int, feat: bool) -> "_Blocks":
         if size > self.size or (feat and width > self.width) or feat != self.feat:
             size = max(size, 2 * self.size, 64) if size > self.size else self.size
-            width = max(width, 2 * self.width) if feat else 1
+            width = max(width, self.width) if feat else 1  # the store's width, itself grown geometrically
             self.size, self.width, self.feat = size, width, feat
             self.par = np.empty(size, np.int64)
             self.kind = np.empty(size, np.int8)
@@ -531,8 +531,9 @@ class FastEngine:
         use_feat = bool(st.m)
         H = len(st)
         need_v = int(st.held("nv").max(initial=0)) + 1
-        if need_v > st.vcap or d > st.dcap:  # wider by half: models grow a vertex at a time
-            st = self.store = st.resized(st.rows, max(st.vcap + st.vcap // 2, _round_up(need_v + 4)), max(st.dcap, d))
+        if need_v > st.vcap or d > st.dcap:  # wider by a quarter: models grow a vertex at a time
+            st = self.store = st.resized(st.rows, max(_round_up(st.vcap + st.vcap // 4), _round_up(need_v + 4)),
+                                         max(st.dcap, d))
         maxb = H * ((st.vcap + 1) if use_feat else 2)
         bl = self._blocks.ensure(maxb, st.vcap + 1, use_feat)
         fv = np.zeros(max(st.m, 1)) if f is None or not use_feat else np.asarray(f, dtype=float)
@@ -561,16 +562,16 @@ class FastEngine:
     def _trim(self) -> None:
         """Give memory back when the held set is far smaller than the store: rows
         (fewer than a quarter are held) or width (the widest held model fills less
-        than a third of a row), so memory follows the models held as the set
+        than half a row), so memory follows the models held as the set
         changes; the margins keep a set whose size swings from step to step (top-N
         levels often do) from being copied back and forth."""
         st = self.store
         H = len(st)
         widest = int(st.held("nv").max(initial=0)) + 1
         rows_slack = st.rows > 4 * max(H, 64)
-        width_slack = st.vcap > 3 * _round_up(widest + 4)
+        width_slack = st.vcap > 2 * _round_up(widest + 4)
         if rows_slack or width_slack:
-            self.store = st.resized(max(2 * H, 1), 2 * _round_up(widest + 4) if width_slack else st.vcap, st.dcap,
+            self.store = st.resized(max(H + H // 4, 1), _round_up(widest + 4) if width_slack else st.vcap, st.dcap,
                                     compact=True)
 
     def __len__(self) -> int:
