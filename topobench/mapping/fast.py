@@ -263,7 +263,7 @@ def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam,
 def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, multigraph, use_feat, f,
                  slot, new_slot, nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta):
     """Pass 3: write the kept candidates, in rank order; ``new_slot[i]`` is the row of the
-    i-th.  Returns (candidates written, rows copied).
+    i-th.  Returns (candidates written, rows copied, vertices of the largest child).
 
     The first kept child of each parent takes over the parent's row in place (a
     follow, three in four kept children, is then two integers instead of a row
@@ -287,6 +287,8 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
             free[nfree] = q
             nfree += 1
     taken = np.zeros(H, np.bool_)
+    dcap = part.shape[2]
+    flat = part.reshape((cap, part.shape[1] * dcap))  # a row's first x vertices are one contiguous run
     total = new_slot.shape[0]
     c_b = np.empty(total, np.int64)
     c_w = np.empty(total, np.int64)
@@ -338,7 +340,7 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
                     posv[dst] = posv[src]
                     posr[dst] = posr[src]
                     deg[dst, :x] = deg[src, :x]
-                    part[dst, :x] = part[src, :x]
+                    flat[dst, :x * dcap] = flat[src, :x * dcap]  # one run: a third faster than 2-D
                     tpd[dst] = tpd[src]
                     if use_feat:
                         cnt[dst, :x] = cnt[src, :x]
@@ -353,6 +355,7 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
                 c_s[out] = s
                 out += 1
                 k -= 1
+    widest = 0
     for i in range(out):  # pass 3b: each child from its row's own (its parent's) contents
         h = new_slot[i]
         b = c_b[i]
@@ -389,9 +392,11 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
             tpd[h, d] -= 1
         posv[h] = w
         posr[h] = s
+        if nv[h] > widest:
+            widest = nv[h]
         if use_feat:
             _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], nv, cnt, fsum, fout, lam, plam, theta)
-    return out, copies
+    return out, copies, widest
 
 
 class Store:
@@ -433,7 +438,11 @@ class Store:
         return int(self.nv.shape[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        return tuple(getattr(self, k) for k in self.FIELDS)
+        """The row arrays in the kernels' argument order (fixed once the store is made)."""
+        cached = self.__dict__.get("_arrays")
+        if cached is None:
+            cached = self._arrays = tuple(getattr(self, k) for k in self.FIELDS)
+        return cached
 
     def nbytes(self) -> int:
         return sum(a.nbytes for a in self.arrays()) + self.slot.nbytes
@@ -518,6 +527,7 @@ class FastEngine:
         self.store = st
         self._blocks = _Blocks()
         self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
+        self._widest = 1  #: vertices of the largest held model
 
     @staticmethod
     def _check_degree(d: int) -> None:
@@ -530,7 +540,7 @@ class FastEngine:
         st = self.store
         use_feat = bool(st.m)
         H = len(st)
-        need_v = int(st.held("nv").max(initial=0)) + 1
+        need_v = self._widest + 1
         if need_v > st.vcap or d > st.dcap:  # wider by a quarter: models grow a vertex at a time
             st = self.store = st.resized(st.rows, max(_round_up(st.vcap + st.vcap // 4), _round_up(need_v + 4)),
                                          max(st.dcap, d))
@@ -552,7 +562,7 @@ class FastEngine:
         if total > st.rows:  # geometric growth by a quarter: amortised O(1) per row, little slack
             st = self.store = st.resized(max(total, st.rows + st.rows // 4), st.vcap, st.dcap)
         new_slot = np.empty(total, np.int64)
-        written, self.copies = _materialise(order, take, nb, bl.par, bl.kind, bl.w, bl.s, bl.theta, bl.lam, bl.pair, r, d,
+        written, self.copies, self._widest = _materialise(order, take, nb, bl.par, bl.kind, bl.w, bl.s, bl.theta, bl.lam, bl.pair, r, d,
                                pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
         assert written == total, (written, total)
         st.slot = new_slot
@@ -567,7 +577,7 @@ class FastEngine:
         levels often do) from being copied back and forth."""
         st = self.store
         H = len(st)
-        widest = int(st.held("nv").max(initial=0)) + 1
+        widest = self._widest + 1
         rows_slack = st.rows > 4 * max(H, 64)
         width_slack = st.vcap > 2 * _round_up(widest + 4)
         if rows_slack or width_slack:
