@@ -80,12 +80,15 @@ def replay_with(cls: type, policy: Policy, log: ObservationLog) -> tuple[float, 
     return time.process_time() - t0, eng, peak, per
 
 
-def ratio_line(label: str, old: type, new: type, policy: Policy, log: ObservationLog, goal: str) -> float:
+def ratio_line(label: str, old: type, new: type, policy: Policy, log: ObservationLog, goal: str,
+               repeats: int = 3) -> float:
     replay_with(old, Policy(n=4, use_features=policy.use_features), log)  # warm: compiled or cached kernels
     to, eo, _, _ = replay_with(old, policy, log)
     tn, en, _, _ = replay_with(new, policy, log)
     assert eo.export() == en.export(), f"{label}: the engines disagree"
-    print(f"{label}: baseline {to:.3f} s, new {tn:.3f} s CPU: {to / tn:.1f}x ({goal})")
+    to = min(to, *(replay_with(old, policy, log)[0] for _ in range(repeats - 1)))  # the least disturbed run
+    tn = min(tn, *(replay_with(new, policy, log)[0] for _ in range(repeats - 1)))
+    print(f"{label}: baseline {to:.3f} s, new {tn:.3f} s CPU, best of {repeats}: {to / tn:.1f}x ({goal})")
     return to / tn
 
 
@@ -138,7 +141,7 @@ def main() -> None:
 
     if args.reference:
         ratio_line("6. reference vs new, the N=1000 log", ReferenceEngine, FastEngine, Policy(n=1000), log,
-                   "against the reference engine")
+                   "against the reference engine", repeats=1)
 
 
 if __name__ == "__main__":
