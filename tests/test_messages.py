@@ -61,3 +61,10 @@ def test_the_template_tests_pass_whatever_options_the_strategy_has(tmp_path):
     t = run_package_tests(pkg, tmp_path)
     assert t.returncode == 0, t.stdout + t.stderr
     assert "3 passed" in t.stdout
+
+
+def test_help_joins_a_docstrings_lines_into_sentences():
+    """Command help is flowed to the terminal's width, not broken where the docstring's lines end."""
+    r = run_cli("--help", env={"COLUMNS": "200"})
+    assert r.code == 0
+    assert "refereed as in a competition: the strategy and manager run in a sandboxed contestant process" in r.out

@@ -23,7 +23,7 @@ from rich.console import Console
 from . import __version__
 from .errors import InfrastructureError, InfrastructureFailures, OptionError, TopobenchError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, rich_markup_mode="markdown",
                   help="Exploration strategies for pure topological mapping, in competition.")
 # On a pipe rich would assume 80 columns and squash the tables; logs read better wide.
 out = Console(soft_wrap=True, width=None if sys.stdout.isatty() else 200)
