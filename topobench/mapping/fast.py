@@ -480,7 +480,9 @@ def _round_up(x: int, k: int = 8) -> int:
 
 
 class _Blocks:
-    """Pass 1's block arrays, kept and grown geometrically (not allocated per step)."""
+    """Pass 1's block arrays, kept and grown geometrically (not allocated per step),
+    packed by type so the step kernel takes four arguments for them, not eleven:
+    ``i`` rows are parent, kind, w, s, count, x, y; ``f`` rows theta, weight."""
 
     def __init__(self) -> None:
         self.size, self.width, self.feat = 0, 0, False
@@ -490,18 +492,39 @@ class _Blocks:
             size = max(size, 2 * self.size, 64) if size > self.size else self.size
             width = max(width, self.width) if feat else 1  # the store's width, itself grown geometrically
             self.size, self.width, self.feat = size, width, feat
-            self.par = np.empty(size, np.int64)
-            self.kind = np.empty(size, np.int8)
-            self.w = np.empty(size, np.int64)
-            self.s = np.empty(size, np.int64)
-            self.count = np.empty(size, np.int64)
-            self.x = np.empty(size, np.int64)
-            self.y = np.empty(size, np.int64)
-            self.theta = np.empty(size)
-            self.weight = np.empty(size)
+            self.i = np.empty((7, size), np.int64)
+            self.f = np.empty((2, size))
             self.lam = np.empty(size if feat else 1)
             self.pair = np.empty((size, width) if feat else (1, 1))
         return self
+
+
+@njit(cache=True)
+def _step(slot, nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta, bi, bf, b_lam, b_pair,
+          r, d, f, multigraph, use_feat, w1, w2, omega, norm, keep, n, gamma, c, held_smallest, cap):
+    """One observation in one call: score (pass 1), select (pass 2) and, when
+    the store has the rows, materialise (pass 3).  Returns (status, candidates,
+    kept, rows copied, widest kept model, new slots, order, take, blocks);
+    status 0 done, 1 the store needs ``kept`` rows first (the caller grows it and
+    calls :func:`_materialise`), 2 the level is over ``cap`` (full and DST)."""
+    b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
+    b_theta, b_weight = bf[0], bf[1]
+    nb = _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
+                       cnt, fsum, fout, lam, plam, f, w1, w2, omega, norm,
+                       b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
+    n_cand = 0
+    for b in range(nb):
+        n_cand += b_count[b]
+    order, take, total = _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest)
+    new_slot = np.empty(total, np.int64)
+    if keep != KEEP_TOP_N and total > cap:
+        return 2, n_cand, total, 0, 0, new_slot, order, take, nb
+    if total > nv.shape[0]:
+        return 1, n_cand, total, 0, 0, new_slot, order, take, nb
+    out, copies, widest = _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d,
+                                       multigraph, use_feat, f, slot, new_slot, nv, npend, posv, posr, deg, part,
+                                       tpd, cnt, fsum, fout, lam, plam, theta)
+    return 0, n_cand, out, copies, widest, new_slot, order, take, nb
 
 
 class FastEngine:
@@ -528,6 +551,7 @@ class FastEngine:
         self._blocks = _Blocks()
         self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
         self._widest = 1  #: vertices of the largest held model
+        self._no_features = np.zeros(max(m, 1))
 
     @staticmethod
     def _check_degree(d: int) -> None:
@@ -546,25 +570,22 @@ class FastEngine:
                                          max(st.dcap, d))
         maxb = H * ((st.vcap + 1) if use_feat else 2)
         bl = self._blocks.ensure(maxb, st.vcap + 1, use_feat)
-        fv = np.zeros(max(st.m, 1)) if f is None or not use_feat else np.asarray(f, dtype=float)
-        nb = _count_blocks(st.slot, st.nv, st.npend, st.posv, st.posr, st.deg, st.part, st.tpd, r, d, pol.multigraph,
-                           use_feat, st.cnt, st.fsum, st.fout, st.lam, st.plam, fv, pol.w1, pol.w2, pol.omega, pol.norm,
-                           bl.par, bl.kind, bl.w, bl.s, bl.count, bl.x, bl.y, bl.theta, bl.weight, bl.lam, bl.pair)
-        n_cand = int(bl.count[:nb].sum())
-        held_smallest = int(st.held("nv").min()) if pol.dst_smallest == "held" and H else -1
-        order, take, total = _select(nb, bl.x, bl.count, bl.weight, pol.keep, pol.n, pol.gamma, pol.c, held_smallest)
-        if pol.keep in (KEEP_ALL, KEEP_DST) and total > pol.cap:
+        fv = self._no_features if f is None or not use_feat else np.asarray(f, dtype=float)
+        held_smallest = int(st.held("nv").min()) if pol.keep == KEEP_DST and pol.dst_smallest == "held" and H else -1
+        status, n_cand, total, copies, widest, new_slot, order, take, nb = _step(
+            st.slot, *st.arrays(), bl.i, bl.f, bl.lam, bl.pair, r, d, fv, pol.multigraph, use_feat, pol.w1, pol.w2,
+            pol.omega, pol.norm, pol.keep, pol.n, pol.gamma, pol.c, held_smallest, pol.cap)
+        if status == 2:
             raise TreeTooLargeError(
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
                 "raise cap or use the hma manager with a bounded n"
             )
-        total = int(total)
-        if total > st.rows:  # geometric growth by a quarter: amortised O(1) per row, little slack
+        if status == 1:  # geometric growth by a quarter: amortised O(1) per row, little slack
             st = self.store = st.resized(max(total, st.rows + st.rows // 4), st.vcap, st.dcap)
-        new_slot = np.empty(total, np.int64)
-        written, self.copies, self._widest = _materialise(order, take, nb, bl.par, bl.kind, bl.w, bl.s, bl.theta, bl.lam, bl.pair, r, d,
-                               pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
-        assert written == total, (written, total)
+            bi = bl.i
+            total, copies, widest = _materialise(order, take, nb, bi[0], bi[1], bi[2], bi[3], bl.f[0], bl.lam, bl.pair,
+                                                 r, d, pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
+        self.copies, self._widest = copies, widest
         st.slot = new_slot
         self._trim()
         return n_cand
@@ -654,7 +675,7 @@ def _exercise_kernels() -> None:
 
 
 #: the kernels called from Python; the others are compiled as part of them
-ENTRY_KERNELS = (_count_blocks, _select, _materialise)
+ENTRY_KERNELS = (_step, _materialise)
 
 from .jit import ensure_compiled  # noqa: E402 - needs the kernels above
 
