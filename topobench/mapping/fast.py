@@ -552,6 +552,9 @@ class FastEngine:
         self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
         self._widest = 1  #: vertices of the largest held model
         self._no_features = np.zeros(max(m, 1))
+        p = policy
+        #: the policy's scoring arguments of the step kernel, in its order (read once: ``norm`` is a lookup)
+        self._scoring = (p.multigraph, bool(m), p.w1, p.w2, p.omega, p.norm, p.keep, p.n, p.gamma, p.c)
 
     @staticmethod
     def _check_degree(d: int) -> None:
@@ -573,8 +576,7 @@ class FastEngine:
         fv = self._no_features if f is None or not use_feat else np.asarray(f, dtype=float)
         held_smallest = int(st.held("nv").min()) if pol.keep == KEEP_DST and pol.dst_smallest == "held" and H else -1
         status, n_cand, total, copies, widest, new_slot, order, take, nb = _step(
-            st.slot, *st.arrays(), bl.i, bl.f, bl.lam, bl.pair, r, d, fv, pol.multigraph, use_feat, pol.w1, pol.w2,
-            pol.omega, pol.norm, pol.keep, pol.n, pol.gamma, pol.c, held_smallest, pol.cap)
+            st.slot, *st.arrays(), bl.i, bl.f, bl.lam, bl.pair, r, d, fv, *self._scoring, held_smallest, pol.cap)
         if status == 2:
             raise TreeTooLargeError(
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
@@ -587,7 +589,8 @@ class FastEngine:
                                                  r, d, pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
         self.copies, self._widest = copies, widest
         st.slot = new_slot
-        self._trim()
+        if st.rows > 4 * max(total, 64) or st.vcap > 2 * _round_up(widest + 5):
+            self._trim()
         return n_cand
 
     def _trim(self) -> None:
