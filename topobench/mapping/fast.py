@@ -673,8 +673,8 @@ def _exercise_kernels() -> None:
     noisy = np.random.default_rng(0).normal(size=(5, 2))  # feature vectors as a trial observes them
     for use_features in (False, True):
         engine = FastEngine(Policy(keep=KEEP_TOP_N, n=4, use_features=use_features), 2, noisy[0])
-        for f in noisy[1:]:  # around a cycle: follow, join and new-vertex candidates
-            engine.step(0, 2, f)
+        for f in noisy[1:]:  # round a cycle (r = 1): new vertices, then a join and a follow; the store grows
+            engine.step(1, 2, f)
 
 
 #: the kernels called from Python; the others are compiled as part of them
