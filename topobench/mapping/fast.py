@@ -568,8 +568,8 @@ class FastEngine:
         use_feat = bool(st.m)
         H = len(st)
         need_v = self._widest + 1
-        if need_v > st.vcap or d > st.dcap:  # wider by a quarter: models grow a vertex at a time
-            st = self.store = st.resized(st.rows, max(_round_up(st.vcap + st.vcap // 4), _round_up(need_v + 4)),
+        if need_v > st.vcap or d > st.dcap:  # wider by an eighth: models grow a vertex at a time
+            st = self.store = st.resized(st.rows, max(_round_up(st.vcap + st.vcap // 8), _round_up(need_v + 4)),
                                          max(st.dcap, d))
         maxb = H * ((st.vcap + 1) if use_feat else 2)
         bl = self._blocks.ensure(maxb, st.vcap + 1, use_feat)
@@ -582,8 +582,8 @@ class FastEngine:
                 f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
                 "raise cap or use the hma manager with a bounded n"
             )
-        if status == 1:  # geometric growth by a quarter: amortised O(1) per row, little slack
-            st = self.store = st.resized(max(total, st.rows + st.rows // 4), st.vcap, st.dcap)
+        if status == 1:  # geometric growth by an eighth: amortised O(1) per row, little slack at the peak
+            st = self.store = st.resized(max(total, st.rows + st.rows // 8), st.vcap, st.dcap)
             bi = bl.i
             total, copies, widest = _materialise(order, take, nb, bi[0], bi[1], bi[2], bi[3], bl.f[0], bl.lam, bl.pair,
                                                  r, d, pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
