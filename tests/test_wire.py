@@ -55,3 +55,10 @@ def test_spin_window_is_off_when_trials_outnumber_the_cpus():
     cpus = len(os.sched_getaffinity(0))
     assert wire.spin_window(cpus) == 0.0  # 2 processes per trial: more than the CPUs
     assert wire.spin_window(max(1, cpus // 2)) == (wire.SPIN_S if cpus >= 2 else 0.0)
+
+
+def test_no_spin_in_the_environment_turns_spinning_off(monkeypatch):
+    monkeypatch.setenv(wire.NO_SPIN_ENV, "1")
+    assert wire.spin_window(1) == 0.0
+    monkeypatch.delenv(wire.NO_SPIN_ENV)
+    assert wire.spin_window(1) == (wire.SPIN_S if len(os.sched_getaffinity(0)) >= 2 else 0.0)
