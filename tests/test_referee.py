@@ -291,15 +291,32 @@ def _expected(site: Path, worlds: int) -> dict[tuple[int, str], dict]:
         sys.path.remove(str(site))
 
 
+def _in_live_sandbox(pid: str) -> bool:
+    """Whether a process runs under a bubblewrap sandbox that still exists (another
+    test's trial in flight, with -n workers); a survivor of a finished command has
+    been adopted by init instead."""
+    while pid not in ("0", "1"):
+        try:
+            status = Path(f"/proc/{pid}/status").read_text()
+            cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            return False
+        if cmd.split(b"\0", 1)[0].endswith(b"bwrap"):
+            return True
+        pid = next(line.split()[1] for line in status.splitlines() if line.startswith("PPid:"))
+    return False
+
+
 def _left_behind() -> list[str]:
-    """Processes in the process table that the spawner started."""
+    """Processes in the process table that the spawner, bomber or hog started and
+    that outlived their sandbox."""
     found = []
     for pid in os.listdir("/proc"):
         try:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        if pid.isdigit() and ("sleep 31337" in cmd or "sleep(313373)" in cmd):
+        if pid.isdigit() and ("sleep 31337" in cmd or "sleep(313373)" in cmd) and not _in_live_sandbox(pid):
             found.append(f"{pid}: {cmd}")
     return found
 
