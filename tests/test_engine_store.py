@@ -15,7 +15,6 @@ from hypothesis import strategies as st
 from topobench.mapping.fast import FastEngine
 from topobench.mapping.policy import KEEP_ALL, Policy
 from topobench.mapping.reference import ReferenceEngine
-from topobench.protocols import Observation
 from topobench.worlds.generators import generate
 
 from test_engine import random_log

@@ -107,11 +107,9 @@ class Spinner:
                     break
             else:
                 return self.sock.recv(MAX_FRAME)
-        if not self.window:
-            return self.sock.recv(MAX_FRAME)
         t0 = time.perf_counter()
         frame = self.sock.recv(MAX_FRAME)
-        self.spinning = time.perf_counter() - t0 < self.window
+        self.spinning = time.perf_counter() - t0 < self.window  # never with a window of 0
         return frame
 
 

@@ -245,12 +245,14 @@ def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str, timeout_s
             raw = wire.recv_blob(mine, frame, MAX_DISCOVERY_BYTES)
             return _DiscoveryDoc.model_validate_json(raw)
         except (OSError, EOFError, wire.WireError, ValidationError) as exc:
+            budget = None if isinstance(exc, socket.timeout) else box.over_budget(now=True)
             if isinstance(exc, socket.timeout):
                 reason = (f"its import and entries did not finish within {timeout_s:g} s "
                           f"(${DISCOVERY_TIMEOUT_ENV} sets the limit)")
-            elif isinstance(exc, EOFError) or box.over_budget(now=True):
-                budget = box.over_budget()
-                reason = f"its discovery process {'exceeded its budget: ' + budget if budget else 'died'}"
+            elif budget:
+                reason = f"its discovery process exceeded its budget: {budget}"
+            elif isinstance(exc, EOFError):
+                reason = "its discovery process died"
             else:
                 reason = f"its discovery answer was malformed ({type(exc).__name__}: {one_line(exc)})"
             tail = _tail(out.name)

@@ -1,12 +1,14 @@
 """The fast engine: all hypotheses as rows of numpy arrays, numba loops.
 
-Row ``h`` of the store is one hypothesis:
+Row ``h`` of the store is one hypothesis; ``slot[i]`` is the row of the one
+ranked ``i`` (rows persist from step to step, so rank order is not row order):
 
 * ``nv[h]``, ``npend[h]`` — vertex and pending-gateway counts;
 * ``posv[h]``, ``posr[h]`` — the robot's vertex and reference port;
-* ``deg[h, v]`` — vertex degrees (0 past ``nv``);
+* ``deg[h, v]`` — vertex degrees;
 * ``part[h, v, p]`` — the port joined to ``(v, p)`` encoded ``w * STRIDE + s``,
-  ``PENDING`` (-1) for a pending gateway, ``ABSENT`` (-2) past the degree;
+  ``PENDING`` (-1) for a pending gateway, ``ABSENT`` (-2) past the degree
+  (a reused row may hold stale entries past ``nv``: nothing reads them);
 * ``tpd[h, k]`` — pending gateways at vertices of degree ``k``, so the number
   of join candidates of a row costs O(degree^2), not a pass over the model;
 * with features: per-vertex ``cnt``, ``fsum``, ``fout`` (count, sum, sum of
@@ -20,8 +22,9 @@ block per parent; with features one block per target vertex, since theta
 depends only on which vertex the new observation is assigned to), and the new
 vertex.  *Select*: blocks are stably sorted by weight and the policy takes
 candidates from the front.  *Materialise*: only the kept candidates are
-written, enumerated in candidate order within their block.  The kept set and
-its order equal the reference engine's exactly.
+written, enumerated in candidate order within their block, each parent's first
+one in the parent's own row.  The kept set and its order equal the reference
+engine's exactly.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import TopobenchError, TreeTooLargeError
-from .policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
+from .policy import KEEP_DST, KEEP_TOP_N, Policy
 from .theta import dispersion
 
 STRIDE = 32
@@ -428,7 +431,8 @@ class Store:
         self.lam = np.zeros((fr, fv))
         self.plam = np.zeros((fr, fv, fv))
         self.theta = np.ones(fr)
-        self.slot = np.zeros(min(rows, 1), np.int64)
+        self.slot = np.zeros(0, np.int64)  # nothing held yet
+        self._arrays = tuple(getattr(self, k) for k in self.FIELDS)  # the fields are filled in place, never replaced
 
     def __len__(self) -> int:
         return int(self.slot.shape[0])
@@ -438,11 +442,8 @@ class Store:
         return int(self.nv.shape[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The row arrays in the kernels' argument order (fixed once the store is made)."""
-        cached = self.__dict__.get("_arrays")
-        if cached is None:
-            cached = self._arrays = tuple(getattr(self, k) for k in self.FIELDS)
-        return cached
+        """The row arrays in the kernels' argument order."""
+        return self._arrays
 
     def nbytes(self) -> int:
         return sum(a.nbytes for a in self.arrays()) + self.slot.nbytes
@@ -547,6 +548,7 @@ class FastEngine:
             st.fout[0, 0] = np.outer(f, f)
             st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm)
             st.theta[0] = 1.0
+        st.slot = np.zeros(1, np.int64)  # the root, in row 0
         self.store = st
         self._blocks = _Blocks()
         self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
@@ -589,24 +591,17 @@ class FastEngine:
                                                  r, d, pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
         self.copies, self._widest = copies, widest
         st.slot = new_slot
-        if st.rows > 4 * max(total, 64) or st.vcap > 2 * _round_up(widest + 5):
-            self._trim()
-        return n_cand
-
-    def _trim(self) -> None:
-        """Give memory back when the held set is far smaller than the store: rows
-        (fewer than a quarter are held) or width (the widest held model fills less
-        than half a row), so memory follows the models held as the set
-        changes; the margins keep a set whose size swings from step to step (top-N
-        levels often do) from being copied back and forth."""
-        st = self.store
-        H = len(st)
-        widest = self._widest + 1
-        rows_slack = st.rows > 4 * max(H, 64)
-        width_slack = st.vcap > 2 * _round_up(widest + 4)
-        if rows_slack or width_slack:
-            self.store = st.resized(max(H + H // 4, 1), _round_up(widest + 4) if width_slack else st.vcap, st.dcap,
+        # Give memory back when the held set is far smaller than the store: rows
+        # (fewer than a quarter are held) or width (the widest held model fills less
+        # than half a row), so memory follows the models held as the set changes;
+        # the margins keep a set whose size swings from step to step (top-N levels
+        # often do) from being copied back and forth.
+        width = _round_up(widest + 5)  # the widest model, room for its next vertex, rounded
+        width_slack = st.vcap > 2 * width
+        if width_slack or st.rows > 4 * max(total, 64):
+            self.store = st.resized(max(total + total // 4, 1), width if width_slack else st.vcap, st.dcap,
                                     compact=True)
+        return n_cand
 
     def __len__(self) -> int:
         return len(self.store)
