@@ -3,31 +3,52 @@
 Row ``h`` of the store is one hypothesis; ``slot[i]`` is the row of the one
 ranked ``i`` (rows persist from step to step, so rank order is not row order):
 
-* ``nv[h]``, ``npend[h]`` — vertex and pending-gateway counts;
-* ``posv[h]``, ``posr[h]`` — the robot's vertex and reference port;
-* ``deg[h, v]`` — vertex degrees;
-* ``part[h, v, p]`` — the port joined to ``(v, p)`` encoded ``w * STRIDE + s``,
-  ``PENDING`` (-1) for a pending gateway, ``ABSENT`` (-2) past the degree
-  (a reused row may hold stale entries past ``nv``: nothing reads them);
-* ``tpd[h, k]`` — pending gateways at vertices of degree ``k``, so the number
-  of join candidates of a row costs O(degree^2), not a pass over the model;
+* ``hdr[h]`` — vertex and pending-gateway counts, the robot's vertex and
+  reference port, then ``tpd[k]``: the pending gateways at vertices of degree
+  ``k``, so the number of join candidates of a row costs O(degree^2), not a
+  pass over the model;
+* the model's ports live in *chunks* of eight vertex records shared between
+  rows (copy on write): ``ctab[h, k]`` names the chunk that holds vertices
+  ``8k .. 8k+7`` of row ``h``; a record is the vertex's degree, then for each
+  port the one joined to it encoded ``w * STRIDE + s``, ``PENDING`` (-1) for a
+  pending gateway, ``ABSENT`` (-2) past the degree; after the eight records,
+  a mask of those with a pending port, so that finding join targets skips
+  the (most) vertices that have none.  A copied child shares all
+  its parent's chunks and pays only for the one or two it changes, so the
+  bytes held per hypothesis follow what the hypotheses do not share, not
+  their size (at N = 1000 on a 50-node world, models of 200 vertices at the
+  peak: 3.1 KB a row when every row held its whole model, see
+  ``benchmarks/engine.py`` for today's figure).  ``cm[0]`` holds the chunks'
+  reference counts, ``cm[1]`` the stack of free ones.  A reused row may hold
+  stale entries past its vertex count: nothing reads them;
 * with features: per-vertex ``cnt``, ``fsum``, ``fout`` (count, sum, sum of
   outer products), cached dispersions ``lam[h, i]`` and ``plam[h, i, j]``, and
-  ``theta[h]``.
+  ``theta[h]``, row by row (a new observation changes a whole row of ``plam``,
+  so sharing would not pay).
 
 A level is expanded in three passes.  *Count*: each parent yields a few
 *blocks* of candidates that share a score — the joined edge (one child), the
 joins to existing vertices (without features all share ``(x, y - 2)``, so one
 block per parent; with features one block per target vertex, since theta
 depends only on which vertex the new observation is assigned to), and the new
-vertex.  *Select*: blocks are stably sorted by weight and the policy takes
+vertex.  *Select*: blocks are stably ordered by weight (without features the
+weight takes few values, so by a counting sort over them) and the policy takes
 candidates from the front.  *Materialise*: only the kept candidates are
 written, enumerated in candidate order within their block, each parent's first
 one in the parent's own row.  The kept set and its order equal the reference
 engine's exactly.
+
+One compiled call does a whole step (:func:`_step`), and one call replays a
+whole log (:func:`_replay`): both return to Python only when the store needs
+room (more rows or chunks, a wider or higher-degree layout), which Python
+allocates before calling again.  The call takes few arguments — the state
+and the policy travel as two small arrays, ``ip`` and ``fp`` — since numba's
+argument checks cost ~60 ns per array.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -41,24 +62,81 @@ MAX_DEGREE = STRIDE - 1
 PENDING = -1
 ABSENT = -2
 FOLLOW, JOIN, NEW = 0, 1, 2
+CHUNK = 8  #: vertex records per chunk
+H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
+
+# ``ip``: the engine's integer state and the policy's integer settings, read and written by the kernels
+(IP_R, IP_D, IP_MULTI, IP_FEAT, IP_KEEP, IP_N, IP_DSTHELD, IP_CAP, IP_NORM, IP_H, IP_CUR, IP_NFREE,
+ IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED) = range(20)
+IP_SIZE = 20
+FP_W1, FP_W2, FP_OMEGA, FP_GAMMA, FP_C = range(5)  #: ``fp``: the policy's real settings
+# what a kernel call returns
+DONE, ROOM, OVER_CAP, WIDEN, COMPACT = 0, 1, 2, 3, 4
 
 
-@njit(cache=True)
-def _pend(part: np.ndarray, h: int, u: int, du: int) -> int:
-    c = 0
+@njit(cache=True, inline="always")
+def _rec(ctab, h, v, rs):
+    """(chunk, offset of the record) of vertex ``v`` of row ``h``; ``rs`` the record size."""
+    return ctab[h, v >> 3], (v & 7) * rs
+
+
+@njit(cache=True, inline="always")
+def _pend(pool, ctab, h, u, du, rs):
+    c, o = _rec(ctab, h, u, rs)
+    n = 0
     for s in range(du):
-        if part[h, u, s] == PENDING:
-            c += 1
-    return c
+        if pool[c, o + 1 + s] == PENDING:
+            n += 1
+    return n
 
 
-@njit(cache=True)
-def _is_neighbour(part: np.ndarray, h: int, v: int, dv: int, w: int) -> bool:
+@njit(cache=True, inline="always")
+def _is_neighbour(pool, ctab, h, v, dv, w, rs):
+    c, o = _rec(ctab, h, v, rs)
     for q in range(dv):
-        e = part[h, v, q]
+        e = pool[c, o + 1 + q]
         if e >= 0 and e // STRIDE == w:
             return True
     return False
+
+
+@njit(cache=True, inline="always")
+def _mark(pool, c, v, rs):
+    """Set or clear vertex ``v``'s bit in its chunk ``c``'s pending mask (its last entry)."""
+    o = (v & 7) * rs
+    bit = 1 << (v & 7)
+    pending = False
+    for q in range(pool[c, o]):
+        if pool[c, o + 1 + q] == PENDING:
+            pending = True
+    m = pool[c, CHUNK * rs]
+    pool[c, CHUNK * rs] = (m | bit) if pending else (m & ~bit)
+
+
+@njit(cache=True, inline="always")
+def _own(pool, ctab, cm, ip, h, k):
+    """The chunk ``k`` of row ``h``, made the row's own first if another row shares it."""
+    c = ctab[h, k]
+    if cm[0, c] > 1:
+        ip[IP_NFREE] -= 1
+        n = cm[1, ip[IP_NFREE]]
+        pool[n, :] = pool[c, :]
+        cm[0, c] -= 1
+        cm[0, n] = 1
+        ctab[h, k] = n
+        return n
+    return c
+
+
+@njit(cache=True, inline="always")
+def _release(ctab, cm, ip, h, x):
+    """Drop row ``h``'s references to the chunks of its ``x`` vertices."""
+    for k in range((x + CHUNK - 1) >> 3):
+        c = ctab[h, k]
+        cm[0, c] -= 1
+        if cm[0, c] == 0:
+            cm[1, ip[IP_NFREE]] = c
+            ip[IP_NFREE] += 1
 
 
 @njit(cache=True)
@@ -110,7 +188,7 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x):
     """Remember a candidate block's new dispersions so pass 3 copies them
     instead of recomputing them (the same numbers, bit for bit)."""
@@ -129,27 +207,32 @@ def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
 
 
 @njit(cache=True)
-def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
-                  cnt, fsum, fout, lam, plam, f, w1, w2, omega, norm,
-                  b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair):
+def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp):
     """Pass 1: score every candidate of every parent as blocks; returns the block count.
     Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank."""
-    H = slot.shape[0]
-    vmax = deg.shape[1]
+    b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
+    b_theta, b_weight, b_lam = bf[0], bf[1], bf[2]
+    H = ip[IP_H]
+    r, d = ip[IP_R], ip[IP_D]
+    multigraph, use_feat, norm = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_NORM]
+    rs = pool.shape[1] // CHUNK
+    vmax = ctab.shape[1] * CHUNK
     newlam = np.empty(1)
     newpair = np.empty(vmax + 1)
     nb = 0
     for h in range(H):
         row = slot[h]
-        v = posv[row]
-        dv = deg[row, v]
-        p = (posr[row] + r) % dv
-        e = part[row, v, p]
-        x = nv[row]
-        y = npend[row]
+        v = hdr[row, H_PV]
+        cv, ov = _rec(ctab, row, v, rs)
+        dv = pool[cv, ov]
+        p = (hdr[row, H_PR] + r) % dv
+        e = pool[cv, ov + 1 + p]
+        x = hdr[row, H_NV]
+        y = hdr[row, H_NP]
         if e >= 0:
             w = e // STRIDE
-            if deg[row, w] != d:
+            cw, ow = _rec(ctab, row, w, rs)
+            if pool[cw, ow] != d:
                 continue
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
@@ -162,11 +245,12 @@ def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph,
             continue
         if use_feat:
             for w in range(x):
-                if deg[row, w] != d:
+                cw, ow = _rec(ctab, row, w, rs)
+                if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
                     continue
-                if not multigraph and (w == v or _is_neighbour(part, row, v, dv, w)):
+                if not multigraph and (w == v or _is_neighbour(pool, ctab, row, v, dv, w, rs)):
                     continue
-                c = _pend(part, row, w, d) - (1 if w == v else 0)
+                c = _pend(pool, ctab, row, w, d, rs) - (1 if w == v else 0)
                 if c <= 0:
                     continue
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
@@ -175,19 +259,20 @@ def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph,
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
-            c = tpd[row, d] if d < tpd.shape[1] else 0
+            c = hdr[row, H_TPD + d] if H_TPD + d < hdr.shape[1] else 0
             if multigraph:
                 if dv == d:
                     c -= 1  # the port being left cannot join itself
             else:
                 if dv == d:
-                    c -= _pend(part, row, v, dv)
+                    c -= _pend(pool, ctab, row, v, dv, rs)
                 for q in range(dv):
-                    eq = part[row, v, q]
+                    eq = pool[cv, ov + 1 + q]
                     if eq >= 0:
                         u = eq // STRIDE
-                        if deg[row, u] == d:
-                            c -= _pend(part, row, u, d)
+                        cu, ou = _rec(ctab, row, u, rs)
+                        if pool[cu, ou] == d:
+                            c -= _pend(pool, ctab, row, u, d, rs)
             if c > 0:
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = -1; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2; b_theta[nb] = 1.0
@@ -200,6 +285,7 @@ def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph,
         else:
             b_theta[nb] = 1.0
         nb += 1
+    w1, w2, omega = fp[FP_W1], fp[FP_W2], fp[FP_OMEGA]
     for b in range(nb):
         wt = w1 / b_x[b] + w2 / (b_y[b] + 1)
         if use_feat:
@@ -212,14 +298,65 @@ def _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph,
 
 
 @njit(cache=True)
-def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest):
-    """Pass 2: the block order and how many candidates to take from each.
+def _order(nb, b_x, b_y, b_weight, use_feat, order):
+    """``order[:nb]``: the blocks stably sorted by weight, heaviest first.
+
+    Without features a block's weight is a function of its ``(x, y)``, and a
+    level's blocks span a few values of each: the distinct weights are sorted
+    (equal floats from different pairs are one class, as in a stable sort) and
+    the blocks placed by a counting sort, O(blocks) instead of a merge sort's
+    O(blocks log blocks) — a merge sort of 2 000 blocks costs ~50 us, which was
+    half a step at N = 1000."""
+    if nb == 0:
+        return
+    if not use_feat:
+        xmin, xmax, ymin, ymax = b_x[0], b_x[0], b_y[0], b_y[0]
+        for b in range(1, nb):
+            xmin = min(xmin, b_x[b]); xmax = max(xmax, b_x[b])
+            ymin = min(ymin, b_y[b]); ymax = max(ymax, b_y[b])
+        X, Y = xmax - xmin + 1, ymax - ymin + 1
+        if X * Y <= 4 * nb + 64:
+            key_of = np.full(X * Y, -1, np.int64)
+            kw = np.empty(nb)
+            nk = 0
+            for b in range(nb):
+                k = (b_x[b] - xmin) * Y + (b_y[b] - ymin)
+                if key_of[k] < 0:
+                    key_of[k] = nk
+                    kw[nk] = b_weight[b]
+                    nk += 1
+            korder = np.argsort(-kw[:nk], kind="mergesort")
+            cls = np.empty(nk, np.int64)
+            ncls = 0
+            for i in range(nk):
+                if i > 0 and kw[korder[i]] != kw[korder[i - 1]]:
+                    ncls += 1
+                cls[korder[i]] = ncls
+            start = np.zeros(ncls + 2, np.int64)
+            for b in range(nb):
+                start[cls[key_of[(b_x[b] - xmin) * Y + (b_y[b] - ymin)]] + 1] += 1
+            for i in range(ncls + 1):
+                start[i + 1] += start[i]
+            for b in range(nb):
+                c = cls[key_of[(b_x[b] - xmin) * Y + (b_y[b] - ymin)]]
+                order[start[c]] = b
+                start[c] += 1
+            return
+    order[:nb] = np.argsort(-b_weight[:nb], kind="mergesort")
+
+
+@njit(cache=True)
+def _select(nb, bi, bf, order, take, ip, fp, held_smallest):
+    """Pass 2: the block order and how many candidates to take from each; returns the total.
     DST's s is ``held_smallest`` (the smallest model held before the step) when
     it is >= 0, else the smallest surviving candidate."""
-    order = np.argsort(-b_weight[:nb], kind="mergesort")
-    take = np.zeros(nb, dtype=np.int64)
+    b_count, b_x, b_y = bi[4], bi[5], bi[6]
+    b_weight = bf[1]
+    keep, n = ip[IP_KEEP], ip[IP_N]
+    _order(nb, b_x, b_y, b_weight, ip[IP_FEAT] != 0, order)
+    take[:nb] = 0
     limit_x = np.inf
-    if keep == 1:
+    if keep == KEEP_DST:
         if held_smallest >= 0:
             smallest = float(held_smallest)
         else:
@@ -227,25 +364,25 @@ def _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest):
             for b in range(nb):
                 if b_weight[b] > -np.inf and b_x[b] < smallest:
                     smallest = b_x[b]
-        limit_x = gamma * smallest + c
+        limit_x = fp[FP_GAMMA] * smallest + fp[FP_C]
     total = 0
     for i in range(nb):
         b = order[i]
         if b_weight[b] == -np.inf or b_x[b] > limit_x:
             continue
         k = b_count[b]
-        if keep == 0:
+        if keep == KEEP_TOP_N:
             k = min(k, n - total)
             if k <= 0:
                 break
         take[b] = k
         total += k
-    return order, take, total
+    return total
 
 
 @njit(cache=True)
 def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam, theta):
-    """Add observation ``f`` to vertex ``w`` of row ``h``; its new dispersions
+    """Add observation ``f`` to vertex ``w`` of row ``h`` (``nv`` vertices); its new dispersions
     ``lam_w`` and ``pair_w[j]`` were computed in pass 1."""
     m = f.shape[0]
     cnt[h, w] += 1
@@ -254,7 +391,7 @@ def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam,
         for b in range(m):
             fout[h, w, a, b] += f[a] * f[b]
     lam[h, w] = lam_w
-    for j in range(nv[h]):
+    for j in range(nv):
         if j == w:
             continue
         plam[h, w, j] = pair_w[j]
@@ -263,39 +400,43 @@ def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam,
 
 
 @njit(cache=True)
-def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d, multigraph, use_feat, f,
-                 slot, new_slot, nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta):
-    """Pass 3: write the kept candidates, in rank order; ``new_slot[i]`` is the row of the
-    i-th.  Returns (candidates written, rows copied, vertices of the largest child).
+def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip):
+    """Pass 3: write the kept candidates, in rank order, into ``slots[1 - cur]``
+    (the row of each); sets the held count, the copies and the widest model.
+    Parents without kept children have released their chunks already.
 
     The first kept child of each parent takes over the parent's row in place (a
     follow, three in four kept children, is then two integers instead of a row
     copy); its other children are copies in rows that no parent of a kept child
-    uses.  All copies are made first, then every child row is changed from its
-    own contents (a copy's are its parent's; a parent is unchanged until its
-    own child's turn).  The store must have at least as many rows as kept
-    candidates.  Helpers with many array arguments cost ~160 ns a call here
-    (reference counts), so the per-child work is written out in the loops.
+    uses, sharing the parent's chunks.  All copies are made first, then
+    every child row is changed from its own contents (a copy's are its
+    parent's; a parent is unchanged until its own child's turn), a shared chunk
+    made the row's own before it is written.  The caller has checked that the
+    store has a row per kept candidate and two free chunks for each.  Helpers
+    with many array arguments cost ~160 ns a call here (reference counts), so
+    the per-child work is written out in the loops or inlined.
     """
-    H = slot.shape[0]
-    cap = nv.shape[0]
-    busy = np.zeros(cap, np.bool_)
+    r, d = ip[IP_R], ip[IP_D]
+    multigraph, use_feat = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0
+    cur = ip[IP_CUR]
+    slot = slots[cur]
+    new_slot = slots[1 - cur]
+    H = ip[IP_H]
+    b_par, b_kind, b_w, b_s = bi[0], bi[1], bi[2], bi[3]
+    b_theta, b_lam = bf[0], bf[2]
+    busy, free, taken, c_b, c_w, c_s, order, take = scr[0], scr[1], scr[2], scr[3], scr[4], scr[5], scr[6], scr[7]
+    rows = hdr.shape[0]
+    rs = pool.shape[1] // CHUNK
+    busy[:rows] = 0
     for b in range(nb):
         if take[b] > 0:
-            busy[slot[b_par[b]]] = True
-    free = np.empty(cap, np.int64)
+            busy[slot[b_par[b]]] = 1
     nfree = 0
-    for q in range(cap - 1, -1, -1):  # popped from the end: rows in ascending order
-        if not busy[q]:
+    for q in range(rows - 1, -1, -1):  # popped from the end: rows in ascending order
+        if busy[q] == 0:
             free[nfree] = q
             nfree += 1
-    taken = np.zeros(H, np.bool_)
-    dcap = part.shape[2]
-    flat = part.reshape((cap, part.shape[1] * dcap))  # a row's first x vertices are one contiguous run
-    total = new_slot.shape[0]
-    c_b = np.empty(total, np.int64)
-    c_w = np.empty(total, np.int64)
-    c_s = np.empty(total, np.int64)
+    taken[:H] = 0
     out = 0
     copies = 0
     for i in range(nb):  # pass 3a: where each child goes; copies
@@ -305,46 +446,53 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
             continue
         h = b_par[b]
         src = slot[h]
-        v = posv[src]
-        dv = deg[src, v]
-        p = (posr[src] + r) % dv
+        v = hdr[src, H_PV]
+        cv, ov = _rec(ctab, src, v, rs)
+        dv = pool[cv, ov]
+        p = (hdr[src, H_PR] + r) % dv
         kind = b_kind[b]
         w_lo = b_w[b]
         w_hi = b_w[b] + 1
         if kind == JOIN and b_w[b] < 0:
             w_lo = 0
-            w_hi = nv[src]
-        for w in range(w_lo, w_hi):
+            w_hi = hdr[src, H_NV]
+        w = w_lo - 1
+        while w + 1 < w_hi:
+            w += 1
             if k == 0:
                 break
+            cw, ow = 0, 0
             if kind == JOIN:
-                if deg[src, w] != d:
+                cw, ow = _rec(ctab, src, w, rs)
+                mask = pool[cw, CHUNK * rs] >> (w & 7)
+                if mask == 0:  # no pending port in the rest of this chunk
+                    w |= 7
                     continue
-                if not multigraph and (w == v or _is_neighbour(part, src, v, dv, w)):
+                if mask & 1 == 0 or pool[cw, ow] != d:
+                    continue
+                if not multigraph and (w == v or _is_neighbour(pool, ctab, src, v, dv, w, rs)):
                     continue
             for s in range(d if kind == JOIN else 1):
                 if k == 0:
                     break
                 if kind == JOIN:
-                    if part[src, w, s] != PENDING or (w == v and s == p):
+                    if pool[cw, ow + 1 + s] != PENDING or (w == v and s == p):
                         continue
                 else:
                     s = b_s[b]
-                if not taken[h]:
-                    taken[h] = True
+                if taken[h] == 0:
+                    taken[h] = 1
                     dst = src
                 else:
                     nfree -= 1
                     dst = free[nfree]
                     copies += 1
-                    x = nv[src]  # the parent's real vertices: a reused row's stale tail is never read
-                    nv[dst] = x
-                    npend[dst] = npend[src]
-                    posv[dst] = posv[src]
-                    posr[dst] = posr[src]
-                    deg[dst, :x] = deg[src, :x]
-                    flat[dst, :x * dcap] = flat[src, :x * dcap]  # one run: a third faster than 2-D
-                    tpd[dst] = tpd[src]
+                    x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
+                    hdr[dst, :] = hdr[src, :]
+                    for q in range((x + CHUNK - 1) >> 3):
+                        c = ctab[src, q]
+                        ctab[dst, q] = c
+                        cm[0, c] += 1
                     if use_feat:
                         cnt[dst, :x] = cnt[src, :x]
                         fsum[dst, :x] = fsum[src, :x]
@@ -365,63 +513,175 @@ def _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pai
         kind = b_kind[b]
         w = c_w[i]
         s = c_s[i]
-        v = posv[h]
-        dv = deg[h, v]
-        p = (posr[h] + r) % dv
-        if kind == NEW:
-            x = nv[h]
-            deg[h, x] = d
-            part[h, x, 0] = v * STRIDE + p
-            for q in range(1, d):
-                part[h, x, q] = PENDING
-            for q in range(d, part.shape[2]):
-                part[h, x, q] = ABSENT
-            part[h, v, p] = x * STRIDE
-            nv[h] = x + 1
-            npend[h] += d - 2
-            tpd[h, dv] -= 1
-            tpd[h, d] += d - 1
-            w = x
-            s = 0
-            if use_feat:
-                cnt[h, x] = 0
-                fsum[h, x] = 0.0
-                fout[h, x] = 0.0
-        elif kind == JOIN:
-            part[h, v, p] = w * STRIDE + s
-            part[h, w, s] = v * STRIDE + p
-            npend[h] -= 2
-            tpd[h, dv] -= 1
-            tpd[h, d] -= 1
-        posv[h] = w
-        posr[h] = s
-        if nv[h] > widest:
-            widest = nv[h]
+        v = hdr[h, H_PV]
+        if kind != FOLLOW:
+            cv = _own(pool, ctab, cm, ip, h, v >> 3)
+            ov = (v & 7) * rs
+            dv = pool[cv, ov]
+            p = (hdr[h, H_PR] + r) % dv
+            if kind == NEW:
+                x = hdr[h, H_NV]
+                if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
+                    ip[IP_NFREE] -= 1
+                    cx = cm[1, ip[IP_NFREE]]
+                    cm[0, cx] = 1
+                    ctab[h, x >> 3] = cx
+                else:
+                    cx = _own(pool, ctab, cm, ip, h, x >> 3)
+                if (x & 7) == 0:
+                    pool[cx, CHUNK * rs] = 0  # the fresh chunk's other seven records are stale
+                ox = (x & 7) * rs
+                pool[cx, ox] = d
+                pool[cx, ox + 1] = v * STRIDE + p
+                for q in range(1, d):
+                    pool[cx, ox + 1 + q] = PENDING
+                for q in range(d, rs - 1):
+                    pool[cx, ox + 1 + q] = ABSENT
+                pool[cv, ov + 1 + p] = x * STRIDE
+                _mark(pool, cx, x, rs)
+                _mark(pool, cv, v, rs)
+                hdr[h, H_NV] = x + 1
+                hdr[h, H_NP] += d - 2
+                hdr[h, H_TPD + dv] -= 1
+                hdr[h, H_TPD + d] += d - 1
+                w = x
+                s = 0
+                if use_feat:
+                    cnt[h, x] = 0
+                    fsum[h, x] = 0.0
+                    fout[h, x] = 0.0
+            else:
+                cw = _own(pool, ctab, cm, ip, h, w >> 3)
+                pool[cv, ov + 1 + p] = w * STRIDE + s
+                pool[cw, (w & 7) * rs + 1 + s] = v * STRIDE + p
+                _mark(pool, cv, v, rs)
+                _mark(pool, cw, w, rs)
+                hdr[h, H_NP] -= 2
+                hdr[h, H_TPD + dv] -= 1
+                hdr[h, H_TPD + d] -= 1
+        hdr[h, H_PV] = w
+        hdr[h, H_PR] = s
+        if hdr[h, H_NV] > widest:
+            widest = hdr[h, H_NV]
         if use_feat:
-            _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], nv, cnt, fsum, fout, lam, plam, theta)
-    return out, copies, widest
+            _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], hdr[h, H_NV], cnt, fsum, fout, lam, plam,
+                             theta)
+    ip[IP_H] = out
+    ip[IP_COPIES] = copies
+    ip[IP_WIDEST] = widest
+    ip[IP_CUR] = 1 - cur
+
+
+@njit(cache=True)
+def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip, fp):
+    """One observation (``ip[IP_R]``, ``ip[IP_D]``, features ``f``) in one call:
+    score (pass 1), select (pass 2) and materialise (pass 3).  Returns
+    ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
+    (a model about to outgrow the width, a degree over the records', block or
+    scratch arrays too small); ``ROOM`` after selecting when the store lacks
+    rows or chunks for the kept candidates (``ip[IP_PHASE]`` is then 1: the
+    next call only materialises); ``OVER_CAP`` when a full or DST level is over
+    ``cap``; ``COMPACT`` after a step that left the store far larger than the
+    held set (Python shrinks it).  The counts are left in ``ip``."""
+    H = ip[IP_H]
+    use_feat = ip[IP_FEAT] != 0
+    vcap = ctab.shape[1] * CHUNK
+    if ip[IP_PHASE] == 0:
+        maxb = H * ((vcap + 1) if use_feat else 2)
+        if (ip[IP_WIDEST] + 1 > vcap or ip[IP_D] > pool.shape[1] // CHUNK - 1 or maxb > bi.shape[1]
+                or max(maxb, hdr.shape[0]) > scr.shape[1] or (use_feat and vcap + 1 > b_pair.shape[1])):
+            return WIDEN
+        slot = slots[ip[IP_CUR]]
+        held_smallest = -1
+        if ip[IP_KEEP] == KEEP_DST and ip[IP_DSTHELD] != 0 and H > 0:
+            held_smallest = hdr[slot[0], H_NV]
+            for h in range(1, H):
+                held_smallest = min(held_smallest, hdr[slot[h], H_NV])
+        nb = _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp)
+        n_cand = 0
+        for b in range(nb):
+            n_cand += bi[4, b]
+        take = scr[7]
+        total = _select(nb, bi, bf, scr[6], take, ip, fp, held_smallest)
+        need = 0  # chunks the kept children may make their own: two for a join or a new vertex
+        for b in range(nb):
+            if bi[1, b] != FOLLOW:
+                need += 2 * take[b]
+        ip[IP_NCAND], ip[IP_TOTAL], ip[IP_NB], ip[IP_NEED] = n_cand, total, nb, need
+        if ip[IP_KEEP] != KEEP_TOP_N and total > ip[IP_CAP]:
+            return OVER_CAP
+        kept = scr[0]  # a parent without kept children: its row is free, its chunks released (before
+        kept[:H] = 0  # the room for the new chunks is counted)
+        for b in range(nb):
+            if take[b] > 0:
+                kept[bi[0, b]] = 1
+        for h in range(H):
+            if kept[h] == 0:
+                _release(ctab, cm, ip, slot[h], hdr[slot[h], H_NV])
+    total, nb = ip[IP_TOTAL], ip[IP_NB]
+    if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE]:
+        ip[IP_PHASE] = 1
+        return ROOM
+    ip[IP_PHASE] = 0
+    _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip)
+    ip[IP_STEP] += 1
+    width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
+    chunks = pool.shape[0]
+    live = chunks - ip[IP_NFREE]
+    if vcap > 2 * width or hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+        return COMPACT
+    return DONE
+
+
+@njit(cache=True)
+def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, feats, ip, fp,
+            actions, degrees, sizes, cands):
+    """Steps ``ip[IP_STEP]`` onwards of a whole log in one call: observation
+    ``t + 1`` is ``degrees[t + 1]``, ``feats[t + 1]`` after action
+    ``actions[t]``.  Fills ``sizes[t + 1]`` and ``cands[t + 1]``; returns as
+    :func:`_step` does whenever Python must act (``DONE`` at the end of the log
+    or when the set has died out)."""
+    while ip[IP_STEP] < actions.shape[0]:
+        t = ip[IP_STEP]
+        if ip[IP_H] == 0:
+            return DONE
+        ip[IP_R] = actions[t]
+        ip[IP_D] = degrees[t + 1]
+        status = _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr,
+                       feats[t + 1], ip, fp)
+        if ip[IP_STEP] > t:
+            sizes[t + 1] = ip[IP_H]
+            cands[t + 1] = ip[IP_NCAND]
+        if status != DONE:
+            return status
+    return DONE
+
+
+def _round_up(x: int, k: int = 8) -> int:
+    return (x + k - 1) // k * k
 
 
 class Store:
     """The held hypotheses as rows of arrays, kept from step to step.
 
     ``slot[i]`` is the row of the hypothesis ranked ``i`` (rank order is not
-    row order: children take over their parents' rows).  Rows are allocated
-    once and grown geometrically; rows past ``len(slot)`` or not in it are free.
+    row order: children take over their parents' rows).  Rows and chunks are
+    allocated once and grown geometrically; rows not in ``slot`` are free.
+    ``rows`` rows of room for models of ``vcap`` vertices (a multiple of
+    :data:`CHUNK`) of degree up to ``dcap``, ``chunks`` chunks.
     """
 
-    FIELDS = ("nv", "npend", "posv", "posr", "deg", "part", "tpd", "cnt", "fsum", "fout", "lam", "plam", "theta")
+    FEATURES = ("cnt", "fsum", "fout", "lam", "plam", "theta")
 
-    def __init__(self, rows: int, vcap: int, dcap: int, m: int) -> None:
+    def __init__(self, rows: int, vcap: int, dcap: int, m: int, chunks: int) -> None:
         self.vcap, self.dcap, self.m = vcap, dcap, m
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
-        self.nv = np.zeros(rows, np.int32)
-        self.npend = np.zeros(rows, np.int32)
-        self.posv = np.zeros(rows, np.int32)
-        self.posr = np.zeros(rows, np.int32)
-        self.deg = np.zeros((rows, vcap), np.int8)
-        self.part = np.full((rows, vcap, dcap), ABSENT, pdt)
-        self.tpd = np.zeros((rows, dcap + 1), np.int16)
+        self.hdr = np.zeros((rows, H_TPD + dcap + 1), np.int32)
+        self.ctab = np.zeros((rows, vcap // CHUNK), np.int32)
+        self.pool = np.full((chunks, CHUNK * (dcap + 1) + 1), ABSENT, pdt)  # eight records, then the mask
+        self.cm = np.zeros((2, chunks), np.int32)
+        self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
+        self.slots = np.zeros((2, rows), np.int64)
         fv = vcap if m else 1
         mm = max(m, 1)
         fr = rows if m else 1
@@ -431,40 +691,67 @@ class Store:
         self.lam = np.zeros((fr, fv))
         self.plam = np.zeros((fr, fv, fv))
         self.theta = np.ones(fr)
-        self.slot = np.zeros(0, np.int64)  # nothing held yet
-        self._arrays = tuple(getattr(self, k) for k in self.FIELDS)  # the fields are filled in place, never replaced
+        self.ip = np.zeros(IP_SIZE, np.int64)  #: the engine's state (held count, current slots, free chunks...)
 
-    def __len__(self) -> int:
-        return int(self.slot.shape[0])
+    @property
+    def slot(self) -> np.ndarray:
+        """The rows of the held hypotheses, in rank order."""
+        return self.slots[self.ip[IP_CUR], : self.ip[IP_H]]
 
     @property
     def rows(self) -> int:
-        return int(self.nv.shape[0])
+        return int(self.hdr.shape[0])
+
+    @property
+    def chunks(self) -> int:
+        return int(self.pool.shape[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The row arrays in the kernels' argument order."""
-        return self._arrays
+        """The store's arrays in the kernels' argument order."""
+        return (self.slots, self.hdr, self.ctab, self.pool, self.cm, self.cnt, self.fsum, self.fout, self.lam,
+                self.plam, self.theta)
 
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in self.arrays()) + self.slot.nbytes
+        return sum(a.nbytes for a in self.arrays())
 
-    def held(self, field: str) -> np.ndarray:
-        """``field`` of the held hypotheses, in rank order."""
-        return getattr(self, field)[self.slot]
+    def records(self, h: int, nv: int) -> np.ndarray:
+        """Row ``h``'s first ``nv`` vertex records (degree, then the ports), gathered from its chunks."""
+        k = (nv + CHUNK - 1) // CHUNK
+        return self.pool[self.ctab[h, :k], : CHUNK * (self.dcap + 1)].reshape(k * CHUNK, self.dcap + 1)[:nv]
 
-    def resized(self, rows: int, vcap: int, dcap: int, compact: bool = False) -> "Store":
-        """A copy with ``rows`` rows of room for ``vcap`` vertices of degree up to
-        ``dcap``.  ``compact``: the held rows only, gathered in rank order (so
-        ``rows`` may be as few as the held ones); else every row where it was."""
-        new = Store(rows, vcap, dcap, self.m)
-        src = self.slot if compact else slice(None)
-        n = len(self) if compact else self.rows
+    def resized(self, rows: int, vcap: int, dcap: int, held: np.ndarray, compact: bool,
+                chunks: int | None = None) -> tuple["Store", int]:
+        """A copy with ``rows`` rows of room for ``vcap`` vertices of degree up
+        to ``dcap`` and ``chunks`` chunks (default: as many); returns it and its
+        free chunk count.  ``held``: the rows in rank order.  ``compact``: the
+        held rows only, gathered in rank order (``rows`` may be as few as the
+        held ones), and the live chunks only, renumbered; else every row and
+        chunk where it was."""
+        n = len(held) if compact else self.rows
+        src = held if compact else slice(None)
         ov, od = min(self.vcap, vcap), self.dcap
-        new.nv[:n], new.npend[:n], new.posv[:n], new.posr[:n] = (self.nv[src], self.npend[src], self.posv[src],
-                                                                 self.posr[src])
-        new.deg[:n, :ov] = self.deg[src, :ov]
-        new.part[:n, :ov, :od] = self.part[src, :ov]
-        new.tpd[:n, : od + 1] = self.tpd[src]
+        if compact or dcap != od:
+            live = np.flatnonzero(self.cm[0] > 0) if compact else np.arange(self.chunks)
+            chunks = max(chunks or 0, len(live)) if compact else max(chunks or self.chunks, self.chunks)
+            new = Store(rows, vcap, dcap, self.m, chunks)
+            renumber = np.zeros(self.chunks, np.int32)
+            renumber[live] = np.arange(len(live), dtype=np.int32)
+            new.ctab[:n, : ov // CHUNK] = renumber[self.ctab[src, : ov // CHUNK]]
+            recs = np.full((len(live), CHUNK, dcap + 1), ABSENT, new.pool.dtype)
+            recs[:, :, : od + 1] = self.pool[live, : CHUNK * (od + 1)].reshape(len(live), CHUNK, od + 1)
+            new.pool[: len(live), : CHUNK * (dcap + 1)] = recs.reshape(len(live), CHUNK * (dcap + 1))
+            new.pool[: len(live), -1] = self.pool[live, -1]
+            new.cm[0, : len(live)] = self.cm[0, live]
+            free = np.flatnonzero(new.cm[0] == 0)[::-1]
+        else:  # growth in place: every row and chunk where it was, the new chunks free
+            chunks = max(chunks or self.chunks, self.chunks)
+            new = Store(rows, vcap, dcap, self.m, chunks)
+            new.ctab[:n, : ov // CHUNK] = self.ctab[:, : ov // CHUNK]
+            new.pool[: self.chunks] = self.pool
+            new.cm[0, : self.chunks] = self.cm[0]
+            free = np.concatenate([np.arange(chunks - 1, self.chunks - 1, -1), self.cm[1, : self.ip[IP_NFREE]]])
+        new.hdr[:n, : H_TPD + od + 1] = self.hdr[src]
+        new.cm[1, : len(free)] = free
         if self.m:
             new.cnt[:n, :ov] = self.cnt[src, :ov]
             new.fsum[:n, :ov] = self.fsum[src, :ov]
@@ -472,60 +759,36 @@ class Store:
             new.lam[:n, :ov] = self.lam[src, :ov]
             new.plam[:n, :ov, :ov] = self.plam[src, :ov, :ov]
             new.theta[:n] = self.theta[src]
-        new.slot = np.arange(n, dtype=np.int64) if compact else self.slot.copy()
-        return new
-
-
-def _round_up(x: int, k: int = 8) -> int:
-    return (x + k - 1) // k * k
+        return new, len(free)
 
 
 class _Blocks:
-    """Pass 1's block arrays, kept and grown geometrically (not allocated per step),
-    packed by type so the step kernel takes four arguments for them, not eleven:
-    ``i`` rows are parent, kind, w, s, count, x, y; ``f`` rows theta, weight."""
+    """Pass 1's block arrays and pass 3's scratch rows, kept and grown
+    geometrically (not allocated per step), packed by type: ``i`` rows are
+    parent, kind, w, s, count, x, y; ``f`` rows theta, weight, the block's new
+    dispersion; ``pair`` its new pair dispersions (features only); ``scr`` rows
+    busy, free, taken, child block, w, s, order, take."""
 
     def __init__(self) -> None:
-        self.size, self.width, self.feat = 0, 0, False
+        self.size, self.width, self.feat, self.scratch = 0, 0, False, 0
+        self.i = np.empty((7, 0), np.int64)
+        self.f = np.empty((3, 0))
+        self.pair = np.empty((1, 1))
+        self.scr = np.empty((8, 0), np.int64)
 
-    def ensure(self, size: int, width: int, feat: bool) -> "_Blocks":
+    def ensure(self, size: int, width: int, feat: bool, scratch: int) -> None:
         if size > self.size or (feat and width > self.width) or feat != self.feat:
             size = max(size, 2 * self.size, 64) if size > self.size else self.size
             width = max(width, self.width) if feat else 1  # the store's width, itself grown geometrically
             self.size, self.width, self.feat = size, width, feat
             self.i = np.empty((7, size), np.int64)
-            self.f = np.empty((2, size))
-            self.lam = np.empty(size if feat else 1)
+            self.f = np.empty((3, size))
             self.pair = np.empty((size, width) if feat else (1, 1))
-        return self
-
-
-@njit(cache=True)
-def _step(slot, nv, npend, posv, posr, deg, part, tpd, cnt, fsum, fout, lam, plam, theta, bi, bf, b_lam, b_pair,
-          r, d, f, multigraph, use_feat, w1, w2, omega, norm, keep, n, gamma, c, held_smallest, cap):
-    """One observation in one call: score (pass 1), select (pass 2) and, when
-    the store has the rows, materialise (pass 3).  Returns (status, candidates,
-    kept, rows copied, widest kept model, new slots, order, take, blocks);
-    status 0 done, 1 the store needs ``kept`` rows first (the caller grows it and
-    calls :func:`_materialise`), 2 the level is over ``cap`` (full and DST)."""
-    b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
-    b_theta, b_weight = bf[0], bf[1]
-    nb = _count_blocks(slot, nv, npend, posv, posr, deg, part, tpd, r, d, multigraph, use_feat,
-                       cnt, fsum, fout, lam, plam, f, w1, w2, omega, norm,
-                       b_par, b_kind, b_w, b_s, b_count, b_x, b_y, b_theta, b_weight, b_lam, b_pair)
-    n_cand = 0
-    for b in range(nb):
-        n_cand += b_count[b]
-    order, take, total = _select(nb, b_x, b_count, b_weight, keep, n, gamma, c, held_smallest)
-    new_slot = np.empty(total, np.int64)
-    if keep != KEEP_TOP_N and total > cap:
-        return 2, n_cand, total, 0, 0, new_slot, order, take, nb
-    if total > nv.shape[0]:
-        return 1, n_cand, total, 0, 0, new_slot, order, take, nb
-    out, copies, widest = _materialise(order, take, nb, b_par, b_kind, b_w, b_s, b_theta, b_lam, b_pair, r, d,
-                                       multigraph, use_feat, f, slot, new_slot, nv, npend, posv, posr, deg, part,
-                                       tpd, cnt, fsum, fout, lam, plam, theta)
-    return 0, n_cand, out, copies, widest, new_slot, order, take, nb
+        scratch = max(scratch, self.size)
+        if scratch > self.scratch:  # kept: a step that asked for room resumes from its order and take
+            self.scratch = max(scratch, self.scratch + self.scratch // 8)
+            old, self.scr = self.scr, np.empty((8, self.scratch), np.int64)
+            self.scr[:, : old.shape[1]] = old
 
 
 class FastEngine:
@@ -535,12 +798,14 @@ class FastEngine:
         self.policy = policy
         self._check_degree(degree)
         m = 0 if features is None or not policy.use_features else int(features.shape[0])
-        st = Store(1, 8, max(degree, 2), m)
-        st.nv[0] = 1
-        st.npend[0] = degree
-        st.deg[0, 0] = degree
-        st.part[0, 0, :degree] = PENDING
-        st.tpd[0, degree] = degree
+        st = Store(1, CHUNK, max(degree, 2), m, 64)
+        rec = np.full(st.dcap + 1, ABSENT, st.pool.dtype)
+        rec[0] = degree
+        rec[1 : degree + 1] = PENDING
+        st.pool[0, : st.dcap + 1] = rec
+        st.pool[0, -1] = 1  # the root's ports are all pending
+        st.cm[0, 0] = 1
+        st.hdr[0, H_NV], st.hdr[0, H_NP], st.hdr[0, H_TPD + degree] = 1, degree, degree
         if m:
             f = np.asarray(features, dtype=float)
             st.cnt[0, 0] = 1
@@ -548,117 +813,194 @@ class FastEngine:
             st.fout[0, 0] = np.outer(f, f)
             st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm)
             st.theta[0] = 1.0
-        st.slot = np.zeros(1, np.int64)  # the root, in row 0
         self.store = st
         self._blocks = _Blocks()
-        self.copies = 0  #: rows the last step copied (its other kept children took over their parents' rows)
-        self._widest = 1  #: vertices of the largest held model
         self._no_features = np.zeros(max(m, 1))
         p = policy
-        #: the policy's scoring arguments of the step kernel, in its order (read once: ``norm`` is a lookup)
-        self._scoring = (p.multigraph, bool(m), p.w1, p.w2, p.omega, p.norm, p.keep, p.n, p.gamma, p.c)
+        ip = st.ip
+        ip[IP_MULTI], ip[IP_FEAT], ip[IP_KEEP], ip[IP_N] = p.multigraph, bool(m), p.keep, p.n
+        ip[IP_DSTHELD], ip[IP_CAP], ip[IP_NORM] = p.dst_smallest == "held", p.cap, p.norm
+        ip[IP_H], ip[IP_NFREE], ip[IP_WIDEST] = 1, st.chunks - 1, 1
+        st.cm[1, : st.chunks - 1] = np.arange(st.chunks - 1, 0, -1)  # chunk 0 is the root's
+        self._ip = ip
+        self._fp = np.array([p.w1, p.w2, p.omega, p.gamma, p.c])
+        self._args: tuple[np.ndarray, ...] = ()
+        self._room(0)
 
     @staticmethod
     def _check_degree(d: int) -> None:
         if d > MAX_DEGREE:
             raise TopobenchError(f"degree {d} is over the fast engine's limit of {MAX_DEGREE}; use engine=reference")
 
-    def step(self, r: int, d: int, f: np.ndarray | None) -> int:
-        self._check_degree(d)
-        pol = self.policy
+    @property
+    def copies(self) -> int:
+        """Rows the last step copied (its other kept children took over their parents' rows)."""
+        return int(self._ip[IP_COPIES])
+
+    @property
+    def slot(self) -> np.ndarray:
+        return self.store.slot
+
+    def _room(self, status: int, degree: int = 0) -> None:
+        """Make what the kernel asked for (``status``) and refresh its arguments.
+        Geometric growth by an eighth: amortised O(1) per row, little slack at the peak."""
+        ip, st = self._ip, self.store
+        H = int(ip[IP_H])
+        if status == WIDEN:
+            need_v = int(ip[IP_WIDEST]) + 1
+            vcap = st.vcap
+            if need_v > vcap:  # wider by an eighth: models grow a vertex at a time
+                vcap = max(_round_up(vcap + vcap // 8), _round_up(need_v + 4))
+            dcap = max(st.dcap, degree)
+            if vcap != st.vcap or dcap != st.dcap:
+                self._resize(st.rows, vcap, dcap, compact=False)
+        elif status == ROOM:
+            total = int(ip[IP_TOTAL])
+            rows = max(total, st.rows + st.rows // 8) if total > st.rows else st.rows
+            chunks, need, nfree = st.chunks, int(ip[IP_NEED]), int(ip[IP_NFREE])
+            if need > nfree:
+                chunks = max(chunks + chunks // 4, chunks + need - nfree)
+            self._resize(rows, st.vcap, st.dcap, compact=False, chunks=chunks)
+        elif status == COMPACT:
+            # Give memory back when the held set is far smaller than the store:
+            # rows (fewer than a quarter are held), width (the widest held model
+            # fills less than half a row) or chunks (fewer than a quarter live),
+            # so memory follows the models held as the set changes; the margins
+            # keep a set whose size swings from step to step (top-N levels often
+            # do) from being copied back and forth.
+            width = _round_up(int(ip[IP_WIDEST]) + 5)
+            vcap = width if st.vcap > 2 * width else st.vcap
+            live = st.chunks - int(ip[IP_NFREE])
+            self._resize(max(H + H // 4, 1), vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
         st = self.store
         use_feat = bool(st.m)
-        H = len(st)
-        need_v = self._widest + 1
-        if need_v > st.vcap or d > st.dcap:  # wider by an eighth: models grow a vertex at a time
-            st = self.store = st.resized(st.rows, max(_round_up(st.vcap + st.vcap // 8), _round_up(need_v + 4)),
-                                         max(st.dcap, d))
         maxb = H * ((st.vcap + 1) if use_feat else 2)
-        bl = self._blocks.ensure(maxb, st.vcap + 1, use_feat)
-        fv = self._no_features if f is None or not use_feat else np.asarray(f, dtype=float)
-        held_smallest = int(st.held("nv").min()) if pol.keep == KEEP_DST and pol.dst_smallest == "held" and H else -1
-        status, n_cand, total, copies, widest, new_slot, order, take, nb = _step(
-            st.slot, *st.arrays(), bl.i, bl.f, bl.lam, bl.pair, r, d, fv, *self._scoring, held_smallest, pol.cap)
-        if status == 2:
-            raise TreeTooLargeError(
-                f"the tree level holds {total} hypotheses, over the cap of {pol.cap}; "
-                "raise cap or use the hma manager with a bounded n"
-            )
-        if status == 1:  # geometric growth by an eighth: amortised O(1) per row, little slack at the peak
-            st = self.store = st.resized(max(total, st.rows + st.rows // 8), st.vcap, st.dcap)
-            bi = bl.i
-            total, copies, widest = _materialise(order, take, nb, bi[0], bi[1], bi[2], bi[3], bl.f[0], bl.lam, bl.pair,
-                                                 r, d, pol.multigraph, use_feat, fv, st.slot, new_slot, *st.arrays())
-        self.copies, self._widest = copies, widest
-        st.slot = new_slot
-        # Give memory back when the held set is far smaller than the store: rows
-        # (fewer than a quarter are held) or width (the widest held model fills less
-        # than half a row), so memory follows the models held as the set changes;
-        # the margins keep a set whose size swings from step to step (top-N levels
-        # often do) from being copied back and forth.
-        width = _round_up(widest + 5)  # the widest model, room for its next vertex, rounded
-        width_slack = st.vcap > 2 * width
-        if width_slack or st.rows > 4 * max(total, 64):
-            self.store = st.resized(max(total + total // 4, 1), width if width_slack else st.vcap, st.dcap,
-                                    compact=True)
-        return n_cand
+        bl = self._blocks
+        bl.ensure(maxb, st.vcap + 1, use_feat, max(maxb, st.rows))
+        self._args = (*st.arrays(), bl.i, bl.f, bl.pair, bl.scr)
+
+    def _resize(self, rows: int, vcap: int, dcap: int, compact: bool, chunks: int | None = None) -> None:
+        ip = self._ip
+        held = self.slot.copy()
+        self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
+        self.store.ip = ip
+        st = self.store
+        if compact:
+            ip[IP_CUR] = 0
+            st.slots[0, : len(held)] = np.arange(len(held))
+        else:
+            st.slots[0, : len(held)] = held
+            ip[IP_CUR] = 0
+        ip[IP_NFREE] = nfree
+
+    def _run(self, kernel: Any, *extra: np.ndarray, degree: int) -> None:
+        """Call ``kernel`` until it is done, making room whenever it asks."""
+        while True:
+            status = kernel(*self._args, *extra)
+            if status == DONE:
+                return
+            if status == OVER_CAP:
+                raise TreeTooLargeError(
+                    f"the tree level holds {int(self._ip[IP_TOTAL])} hypotheses, over the cap of "
+                    f"{self.policy.cap}; raise cap or use the hma manager with a bounded n"
+                )
+            if status == COMPACT:
+                self._room(COMPACT)
+                if kernel is _step:
+                    return
+                continue
+            self._room(status, degree)
+
+    def step(self, r: int, d: int, f: np.ndarray | None) -> int:
+        self._check_degree(d)
+        ip = self._ip
+        ip[IP_R], ip[IP_D] = r, d
+        fv = self._no_features if f is None or not self.store.m else np.asarray(f, dtype=float)
+        self._run(_step, fv, ip, self._fp, degree=d)
+        return int(ip[IP_NCAND])
+
+    def replay(self, actions: list[int], degrees: list[int], features: np.ndarray | None
+               ) -> tuple[list[int], list[int]]:
+        """Every step of a log in one compiled call (more only when the store
+        must grow): observation ``t + 1`` is ``degrees[t + 1]`` (and
+        ``features[t + 1]``) after ``actions[t]``; ``degrees[0]`` was the
+        engine's first.  Returns (level sizes, candidate counts) as
+        :func:`~topobench.mapping.managers.replay` does, zeros after a die-out."""
+        for d in degrees:
+            self._check_degree(int(d))
+        T = len(actions)
+        acts = np.asarray(actions, np.int64).reshape(T)
+        degs = np.asarray(degrees, np.int64).reshape(T + 1)
+        if features is None or not self.store.m:
+            feats = np.zeros((T + 1, max(self.store.m, 1)))
+        else:
+            feats = np.ascontiguousarray(features, dtype=float).reshape(T + 1, self.store.m)
+        sizes = np.zeros(T + 1, np.int64)
+        cands = np.zeros(T + 1, np.int64)
+        sizes[0] = cands[0] = 1
+        self._ip[IP_STEP] = 0
+        self._run(_replay, feats, self._ip, self._fp, acts, degs, sizes, cands, degree=int(degs.max()))
+        return sizes.tolist(), cands.tolist()
 
     def __len__(self) -> int:
-        return len(self.store)
+        return int(self._ip[IP_H])
 
     def nbytes(self) -> int:
         return self.store.nbytes()
 
+    def held(self, field: str) -> np.ndarray:
+        """``field`` (nv, npend, posv or posr) of the held hypotheses, in rank order."""
+        return self.store.hdr[self.slot, _COLUMNS[field]]
+
     def rank_of(self, hyp: dict) -> int | None:
-        return rank_of_row(self.store, hyp)
+        """1-based rank of the hypothesis equal to ``hyp`` (export format), or None.
+        Hypotheses are pre-filtered on their counts and position so only a few are exported."""
+        from ..harness.lineage import same_map
+
+        v, r = hyp["position"]
+        cand = np.flatnonzero((self.held("nv") == hyp["vertices"]) & (self.held("npend") == hyp["pending"])
+                              & (self.held("posv") == v) & (self.held("posr") == r))
+        for h in cand:
+            if same_map(hyp, self.export_rank(int(h))):
+                return int(h) + 1
+        return None
 
     def has_closed(self) -> bool:
-        return bool((self.store.held("npend") == 0).any())
+        return bool((self.held("npend") == 0).any())
 
     def export(self, limit: int | None = None) -> list[dict]:
+        n = len(self) if limit is None else min(limit, len(self))
+        return [self.export_rank(i) for i in range(n)]
+
+    def export_rank(self, rank: int) -> dict:
+        """The hypothesis ranked ``rank`` (0-based) in the reference engine's export format
+        (see ``reference.export_hyp``)."""
         st = self.store
-        rows = range(len(st) if limit is None else min(limit, len(st)))
-        return [export_row(st, h) for h in rows]
+        h = int(self.slot[rank])
+        nv = int(st.hdr[h, H_NV])
+        recs = st.records(h, nv)
+        degrees = [int(x) for x in recs[:, 0]]
+        edges, pending = [], []
+        for v in range(nv):
+            for p in range(degrees[v]):
+                e = int(recs[v, 1 + p])
+                if e == PENDING:
+                    pending.append([v, p])
+                elif e >= 0:
+                    w, s = divmod(e, STRIDE)
+                    if (v, p) <= (w, s):
+                        edges.append([v, p, w, s])
+        edges.sort()
+        return {
+            "vertices": nv, "pending": len(pending), "closed": not pending, "degrees": degrees, "edges": edges,
+            "pending_ports": pending, "position": [int(st.hdr[h, H_PV]), int(st.hdr[h, H_PR])],
+            "theta": float(st.theta[h]) if st.m else None,
+        }
 
 
-def rank_of_row(st: Store, hyp: dict) -> int | None:
-    """1-based rank of the hypothesis equal to ``hyp`` (export format), or None.
-    Hypotheses are pre-filtered on their counts and position so only a few are exported."""
-    from ..harness.lineage import same_map
+_COLUMNS = {"nv": H_NV, "npend": H_NP, "posv": H_PV, "posr": H_PR}
 
-    v, r = hyp["position"]
-    cand = np.flatnonzero((st.held("nv") == hyp["vertices"]) & (st.held("npend") == hyp["pending"])
-                          & (st.held("posv") == v) & (st.held("posr") == r))
-    for h in cand:
-        if same_map(hyp, export_row(st, int(h))):
-            return int(h) + 1
-    return None
-
-
-def export_row(st: Store, rank: int) -> dict:
-    """The hypothesis ranked ``rank`` in the reference engine's export format (see ``reference.export_hyp``)."""
-    h = int(st.slot[rank])
-    nv = int(st.nv[h])
-    degrees = [int(x) for x in st.deg[h, :nv]]
-    edges, pending = [], []
-    for v in range(nv):
-        for p in range(degrees[v]):
-            e = int(st.part[h, v, p])
-            if e == PENDING:
-                pending.append([v, p])
-            elif e >= 0:
-                w, s = divmod(e, STRIDE)
-                if (v, p) <= (w, s):
-                    edges.append([v, p, w, s])
-    edges.sort()
-    return {
-        "vertices": nv, "pending": len(pending), "closed": not pending, "degrees": degrees, "edges": edges,
-        "pending_ports": pending, "position": [int(st.posv[h]), int(st.posr[h])],
-        "theta": float(st.theta[h]) if st.m else None,
-    }
-
-
-__all__ = ["FastEngine", "KEEP_TOP_N", "Store", "export_row"]
+__all__ = ["FastEngine", "KEEP_TOP_N", "Store"]
 
 
 def _exercise_kernels() -> None:
@@ -667,13 +1009,15 @@ def _exercise_kernels() -> None:
     anything is timed — a test checks that trials add no new signature."""
     noisy = np.random.default_rng(0).normal(size=(5, 2))  # feature vectors as a trial observes them
     for use_features in (False, True):
-        engine = FastEngine(Policy(keep=KEEP_TOP_N, n=4, use_features=use_features), 2, noisy[0])
+        pol = Policy(keep=KEEP_TOP_N, n=4, use_features=use_features)
+        engine = FastEngine(pol, 2, noisy[0])
         for f in noisy[1:]:  # round a cycle (r = 1): new vertices, then a join and a follow; the store grows
             engine.step(1, 2, f)
+        FastEngine(pol, 2, noisy[0]).replay([1] * 4, [2] * 5, noisy)
 
 
 #: the kernels called from Python; the others are compiled as part of them
-ENTRY_KERNELS = (_step, _materialise)
+ENTRY_KERNELS = (_step, _replay)
 
 from .jit import ensure_compiled  # noqa: E402 - needs the kernels above
 

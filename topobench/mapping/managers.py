@@ -183,6 +183,13 @@ def replay(policy: Policy, engine: str, observations: list[Observation], actions
         return None if not use or o.features is None else np.asarray(o.features, dtype=float)
 
     eng = ENGINES[engine](policy, observations[0].degree, feats(observations[0]))
+    if isinstance(eng, FastEngine):  # the whole log in one compiled call
+        features = None
+        if use and all(o.features is not None for o in observations):
+            features = np.asarray([o.features for o in observations], dtype=float)
+        if not use or features is not None:
+            sizes, cands = eng.replay(actions, [o.degree for o in observations], features)
+            return sizes, cands, eng
     sizes, cands = [1], [1]
     for a, o in zip(actions, observations[1:]):
         if len(eng) == 0:
