@@ -55,7 +55,7 @@ from numba import njit
 
 from ..errors import TopobenchError, TreeTooLargeError
 from .policy import KEEP_DST, KEEP_TOP_N, Policy
-from .theta import dispersion
+from .theta import TRACE, dispersion, dispersion_into
 
 STRIDE = 32
 MAX_DEGREE = STRIDE - 1
@@ -140,52 +140,91 @@ def _release(ctab, cm, ip, h, x):
 
 
 @njit(cache=True)
-def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm):
+def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, sw, Sw, su, Su, cov, mins, arg1):
     """Theta of row ``h`` after observation ``f`` is assigned to vertex ``w``
     (``w == nv``: a new vertex), with dispersion ``norm``.  Fills ``newlam[0]`` and ``newpair[j]`` with the
     changed dispersions.  The order of additions matches the reference engine,
-    which first adds ``f`` to the vertex's statistics."""
+    which first adds ``f`` to the vertex's statistics.  ``sw`` .. ``cov`` are
+    working space (M and M x M); with the trace only their diagonals are
+    computed, all the trace reads.  Unless ``arg1[0]`` is below -1, ``mins`` and
+    ``arg1`` hold each vertex's smallest and second smallest pair dispersion
+    (:func:`_row_minima`), so the minimum without ``w`` costs O(1), not O(nv)."""
     m = f.shape[0]
+    full = norm != TRACE
     k = nv + 1 if w == nv else nv
-    sw = np.empty(m)
-    Sw = np.empty((m, m))
     if w == nv:
         nw = 1
         for a in range(m):
             sw[a] = f[a]
             for b in range(m):
-                Sw[a, b] = f[a] * f[b]
+                if full or a == b:
+                    Sw[a, b] = f[a] * f[b]
     else:
         nw = cnt[h, w] + 1
         for a in range(m):
             sw[a] = fsum[h, w, a] + f[a]
             for b in range(m):
-                Sw[a, b] = fout[h, w, a, b] + f[a] * f[b]
-    newlam[0] = dispersion(nw, sw, Sw, norm)
+                if full or a == b:
+                    Sw[a, b] = fout[h, w, a, b] + f[a] * f[b]
+    newlam[0] = dispersion_into(nw, sw, Sw, norm, cov)
     if k == 1:
         return 1.0
-    su = np.empty(m)
-    Su = np.empty((m, m))
     for j in range(nv):
         if j == w:
             continue
         for a in range(m):
             su[a] = sw[a] + fsum[h, j, a]
-            for b in range(m):
-                Su[a, b] = Sw[a, b] + fout[h, j, a, b]
-        newpair[j] = dispersion(nw + cnt[h, j], su, Su, norm)
+            if full:
+                for b in range(m):
+                    Su[a, b] = Sw[a, b] + fout[h, j, a, b]
+            else:
+                Su[a, a] = Sw[a, a] + fout[h, j, a, a]
+        newpair[j] = dispersion_into(nw + cnt[h, j], su, Su, norm, cov)
     best = newlam[0] / min_excluding(newpair, nv, w)
     for i in range(nv):
         if i == w:
             continue
         mn = newpair[i]
-        for j in range(nv):
-            if j != i and j != w and plam[h, i, j] < mn:
-                mn = plam[h, i, j]
+        if arg1[0] >= -1:  # the row's minima are known: the smallest over j != i, w in O(1)
+            other = mins[1, i] if arg1[i] == w else mins[0, i]
+            if other < mn:
+                mn = other
+        else:
+            for j in range(nv):
+                if j != i and j != w and plam[h, i, j] < mn:
+                    mn = plam[h, i, j]
         val = lam[h, i] / mn
         if val > best:
             best = val
     return best
+
+
+@njit(cache=True)
+def _row_minima(plam, h, nv, mins, arg1):
+    """For each vertex ``i`` of row ``h``: the smallest pair dispersion
+    ``plam[h, i, j]`` over ``j != i`` (``mins[0, i]``, at ``j = arg1[i]``) and
+    the second smallest (``mins[1, i]``; equal to the first on a tie).  A
+    parent scoring several candidates (joins to several vertices, a new
+    vertex) then finds each candidate's minimum without ``w`` in O(1).  The
+    minimum of a set of floats does not depend on the order it is taken in, so
+    theta is the same number as the direct loop's."""
+    for i in range(nv):
+        m1 = np.inf
+        m2 = np.inf
+        a1 = -1
+        for j in range(nv):
+            if j == i:
+                continue
+            v = plam[h, i, j]
+            if v < m1:
+                m2 = m1
+                m1 = v
+                a1 = j
+            elif v < m2:
+                m2 = v
+        mins[0, i] = m1
+        mins[1, i] = m2
+        arg1[i] = a1
 
 
 @njit(cache=True, inline="always")
@@ -217,8 +256,13 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
     multigraph, use_feat, norm = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_NORM]
     rs = pool.shape[1] // CHUNK
     vmax = ctab.shape[1] * CHUNK
-    newlam = np.empty(1)
-    newpair = np.empty(vmax + 1)
+    newlam = np.empty(1 if use_feat else 0)  # (no allocation worth the name without features)
+    newpair = np.empty(vmax + 1 if use_feat else 0)
+    m = f.shape[0] if use_feat else 0
+    sw, su, Sw, Su, cov = np.empty(m), np.empty(m), np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
+    mins = np.empty((2, vmax + 1 if use_feat else 0))
+    arg1 = np.empty(vmax + 1 if use_feat else 0, np.int64)
+    no_mins = np.full(1, -2, np.int64)  # arg1[0] < -1: no minima, the direct loop
     nb = 0
     for h in range(H):
         row = slot[h]
@@ -237,13 +281,15 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
             if use_feat:
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
+                                          Su, cov, mins, no_mins)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
             else:
                 b_theta[nb] = 1.0
             nb += 1
             continue
         if use_feat:
+            _row_minima(plam, row, x, mins, arg1)  # a join or new vertex: several candidates share them
             for w in range(x):
                 cw, ow = _rec(ctab, row, w, rs)
                 if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
@@ -255,7 +301,8 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
                     continue
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
-                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm)
+                b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
+                                          Su, cov, mins, arg1)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
@@ -280,7 +327,8 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
         if use_feat:
-            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm)
+            b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
+                                      Su, cov, mins, arg1)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
         else:
             b_theta[nb] = 1.0
@@ -307,7 +355,14 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
     the blocks placed by a counting sort, O(blocks) instead of a merge sort's
     O(blocks log blocks) — a merge sort of 2 000 blocks costs ~50 us, which was
     half a step at N = 1000."""
-    if nb == 0:
+    if nb <= 16:  # a handful (one row's): a stable insertion sort, nothing allocated
+        for i in range(nb):
+            b = i
+            j = i
+            while j > 0 and b_weight[order[j - 1]] < b_weight[b]:
+                order[j] = order[j - 1]
+                j -= 1
+            order[j] = b
         return
     if not use_feat:
         xmin, xmax, ymin, ymax = b_x[0], b_x[0], b_y[0], b_y[0]
@@ -692,6 +747,7 @@ class Store:
         self.plam = np.zeros((fr, fv, fv))
         self.theta = np.ones(fr)
         self.ip = np.zeros(IP_SIZE, np.int64)  #: the engine's state (held count, current slots, free chunks...)
+        self._count_bytes()
 
     @property
     def slot(self) -> np.ndarray:
@@ -712,7 +768,10 @@ class Store:
                 self.plam, self.theta)
 
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in self.arrays())
+        return self._nbytes
+
+    def _count_bytes(self) -> None:
+        self._nbytes = sum(a.nbytes for a in self.arrays())  # the arrays' sizes are fixed: counted once
 
     def records(self, h: int, nv: int) -> np.ndarray:
         """Row ``h``'s first ``nv`` vertex records (degree, then the ports), gathered from its chunks."""
@@ -878,6 +937,7 @@ class FastEngine:
         bl = self._blocks
         bl.ensure(maxb, st.vcap + 1, use_feat, max(maxb, st.rows))
         self._args = (*st.arrays(), bl.i, bl.f, bl.pair, bl.scr)
+        self._step_args = (*self._args, self._no_features, self._ip, self._fp)  # a step without features
 
     def _resize(self, rows: int, vcap: int, dcap: int, compact: bool, chunks: int | None = None) -> None:
         ip = self._ip
@@ -893,10 +953,12 @@ class FastEngine:
             ip[IP_CUR] = 0
         ip[IP_NFREE] = nfree
 
-    def _run(self, kernel: Any, *extra: np.ndarray, degree: int) -> None:
-        """Call ``kernel`` until it is done, making room whenever it asks."""
+    def _run(self, kernel: Any, *extra: np.ndarray, degree: int, status: int | None = None) -> None:
+        """Call ``kernel`` until it is done, making room whenever it asks
+        (``status``: what a first call, made by the caller, returned)."""
         while True:
-            status = kernel(*self._args, *extra)
+            if status is None:
+                status = kernel(*self._args, *extra)
             if status == DONE:
                 return
             if status == OVER_CAP:
@@ -908,15 +970,23 @@ class FastEngine:
                 self._room(COMPACT)
                 if kernel is _step:
                     return
+                status = None
                 continue
             self._room(status, degree)
+            status = None
 
     def step(self, r: int, d: int, f: np.ndarray | None) -> int:
-        self._check_degree(d)
+        if d > MAX_DEGREE:
+            self._check_degree(d)
         ip = self._ip
-        ip[IP_R], ip[IP_D] = r, d
-        fv = self._no_features if f is None or not self.store.m else np.asarray(f, dtype=float)
-        self._run(_step, fv, ip, self._fp, degree=d)
+        ip[IP_R] = r
+        ip[IP_D] = d
+        if f is None or not self.store.m:  # the common case, without building the arguments again
+            status = _step(*self._step_args)
+            if status != DONE:
+                self._run(_step, self._no_features, ip, self._fp, degree=d, status=status)
+        else:
+            self._run(_step, np.asarray(f, dtype=float), ip, self._fp, degree=d)
         return int(ip[IP_NCAND])
 
     def replay(self, actions: list[int], degrees: list[int], features: np.ndarray | None

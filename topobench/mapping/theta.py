@@ -98,17 +98,26 @@ def dispersion(n: int, s: np.ndarray, S: np.ndarray, norm: int) -> float:
     ``S``: norm ``norm`` (a code of :data:`DISPERSIONS`) of the sample covariance
     (``n - 1`` denominator, as ``numpy.cov``), or ``M`` for a singleton."""
     m = s.shape[0]
+    return dispersion_into(n, s, S, norm, np.empty((m, m)))
+
+
+@njit(cache=True, inline="always")
+def dispersion_into(n: int, s: np.ndarray, S: np.ndarray, norm: int, cov: np.ndarray) -> float:
+    """:func:`dispersion` with ``cov`` (``M x M``, overwritten) as its working
+    space, so that the fast engine's inner loop allocates nothing.  The trace
+    reads the diagonal only (and ``S``'s diagonal only): the same operations on
+    the same numbers as the whole matrix would give it."""
+    m = s.shape[0]
     if n <= 1:
         return float(m)
-    cov = np.empty((m, m))
-    for a in range(m):
-        for b in range(m):
-            cov[a, b] = (S[a, b] - s[a] * s[b] / n) / (n - 1)
     if norm == TRACE:
         tr = 0.0
         for a in range(m):
-            tr += cov[a, a]
+            tr += (S[a, a] - s[a] * s[a] / n) / (n - 1)
         return tr
+    for a in range(m):
+        for b in range(m):
+            cov[a, b] = (S[a, b] - s[a] * s[b] / n) / (n - 1)
     if norm == FROBENIUS:
         sq = 0.0
         for a in range(m):
