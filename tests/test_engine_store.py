@@ -125,3 +125,129 @@ def test_block_buffers_follow_the_store_with_features():
         assert eng._blocks.width <= widest
         assert eng._blocks.size <= 2 * max(200 * (widest + 1), 64)
     assert eng.export() == ref.export()
+
+
+# --- chunks shared between rows (copy on write) and the one-call replay ----------------
+
+def _references(eng: FastEngine) -> np.ndarray:
+    """How many held rows name each chunk, counted from the rows themselves."""
+    from topobench.mapping.fast import CHUNK
+
+    st = eng.store
+    refs = np.zeros(st.chunks, np.int64)
+    for row in eng.slot:
+        nv = int(st.hdr[row, 0])
+        np.add.at(refs, st.ctab[row, : (nv + CHUNK - 1) // CHUNK], 1)
+    return refs
+
+
+def _check_chunks(eng: FastEngine) -> None:
+    """Every chunk's count equals the rows naming it, the free stack holds
+    exactly the unnamed chunks, and each chunk's pending mask matches its records."""
+    from topobench.mapping.fast import CHUNK, IP_NFREE, PENDING
+
+    st = eng.store
+    refs = _references(eng)
+    assert (st.cm[0] == refs).all()
+    nfree = int(eng._ip[IP_NFREE])
+    assert sorted(st.cm[1, :nfree].tolist()) == np.flatnonzero(refs == 0).tolist()
+    rs = st.dcap + 1
+    for c in np.flatnonzero(refs):
+        rows = [r for r in eng.slot if c in st.ctab[r, : (int(st.hdr[r, 0]) + CHUNK - 1) // CHUNK]]
+        r = rows[0]
+        k = int(np.flatnonzero(st.ctab[r] == c)[0])
+        for j in range(min(CHUNK, int(st.hdr[r, 0]) - CHUNK * k)):
+            rec = st.pool[c, j * rs: (j + 1) * rs]
+            has_pending = bool((rec[1: 1 + rec[0]] == PENDING).any())
+            assert bool((int(st.pool[c, -1]) >> j) & 1) == has_pending
+
+
+def test_a_copied_child_shares_its_parents_chunks_until_it_writes():
+    """Fig. 6's cycle, step 3: the path of three keeps a join (in place) and a
+    new vertex (a copy).  Both changed the chunk of vertices 0-7, so each holds
+    its own copy of it; nothing else is shared or left behind."""
+    eng = FastEngine(FULL, 2, None)
+    for _ in range(2):
+        eng.step(1, 2, None)
+        assert eng.copies == 0 and len(eng) == 1
+        _check_chunks(eng)
+    eng.step(1, 2, None)
+    assert len(eng) == 2 and eng.copies == 1
+    a, b = eng.slot
+    assert eng.store.ctab[a, 0] != eng.store.ctab[b, 0]  # each wrote vertex 2's record: two chunks
+    _check_chunks(eng)
+
+
+def test_children_share_the_chunks_they_do_not_write():
+    """Along a walk at N = 200 the held models name more chunks than are
+    stored: each copied child wrote one or two of its parent's, and shares the
+    rest (and the chunk counts stay exact, see ``_check_chunks``)."""
+    world = generate("delaunay", 3, n=30, ratio=1.2)
+    _, obs, acts = random_log(world, 80, 3)
+    eng = FastEngine(Policy(n=200), obs[0].degree, None)
+    for a, o in zip(acts, obs[1:]):
+        eng.step(a, o.degree, None)
+    _check_chunks(eng)
+    refs = _references(eng)
+    assert len(eng) == 200 and int(eng.held("nv").min()) > 16
+    assert (refs > 0).sum() < 0.8 * refs.sum() and refs.max() >= 4  # fewer stored than named; some by many rows
+
+
+def test_a_parent_without_kept_children_gives_its_chunks_back():
+    """HMA n = 4 on a random walk: most parents keep no child each step; their
+    rows are free and every chunk no held row names is back on the free stack."""
+    world = generate("delaunay", 11, n=10, ratio=1.4)
+    _, obs, acts = random_log(world, 60, 11)
+    eng = FastEngine(Policy(n=4), obs[0].degree, None)
+    steps = 0
+    for a, o in zip(acts, obs[1:]):
+        eng.step(a, o.degree, None)
+        if not len(eng):
+            break
+        _check_chunks(eng)
+        steps += 1
+    assert steps >= 20
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([2, 7, 40]), steps=st.integers(5, 50),
+       sigma=st.sampled_from([None, 6.0]))
+def test_chunk_counts_stay_exact_along_random_walks(seed, n, steps, sigma):
+    world = generate("delaunay", seed, n=12, ratio=1.3)
+    _, obs, acts = random_log(world, steps, seed, sigma=sigma)
+    pol = Policy(n=n, use_features=sigma is not None)
+    feats = (lambda o: None) if sigma is None else (lambda o: np.asarray(o.features))
+    eng = FastEngine(pol, obs[0].degree, feats(obs[0]))
+    for a, o in zip(acts, obs[1:]):
+        if not len(eng):
+            break
+        eng.step(a, o.degree, feats(o))
+        _check_chunks(eng)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([1, 5, 30, 300]), steps=st.integers(1, 80),
+       sigma=st.sampled_from([None, 4.0]), keep=st.sampled_from(["hma", "dst"]))
+def test_the_one_call_replay_equals_the_step_loop(seed, n, steps, sigma, keep):
+    """``FastEngine.replay`` (the whole log in one compiled call, returning to
+    Python only to grow the store) against one ``step`` call per observation:
+    the same level sizes, candidate counts and ranked set, on random logs."""
+    from topobench.mapping.policy import KEEP_DST
+
+    world = generate("delaunay", seed, n=9, ratio=1.4)
+    _, obs, acts = random_log(world, steps, seed, sigma=sigma)
+    pol = Policy(n=n, use_features=sigma is not None) if keep == "hma" else Policy(keep=KEEP_DST, gamma=1.1, c=1.0)
+    feats = (lambda o: None) if sigma is None else (lambda o: np.asarray(o.features))
+    loop = FastEngine(pol, obs[0].degree, feats(obs[0]))
+    sizes, cands = [1], [1]
+    for a, o in zip(acts, obs[1:]):
+        if not len(loop):
+            sizes.append(0)
+            cands.append(0)
+            continue
+        cands.append(loop.step(a, o.degree, feats(o)))
+        sizes.append(len(loop))
+    one = FastEngine(pol, obs[0].degree, feats(obs[0]))
+    features = None if sigma is None else np.asarray([o.features for o in obs])
+    assert one.replay(acts, [o.degree for o in obs], features) == (sizes, cands)
+    assert one.export() == loop.export()

@@ -22,8 +22,9 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
   reference counts, ``cm[1]`` the stack of free ones.  A reused row may hold
   stale entries past its vertex count: nothing reads them;
 * with features: per-vertex ``cnt``, ``fsum``, ``fout`` (count, sum, sum of
-  outer products), cached dispersions ``lam[h, i]`` and ``plam[h, i, j]``, and
-  ``theta[h]``, row by row (a new observation changes a whole row of ``plam``,
+  outer products), cached dispersions ``lam[h, 0, i]`` and ``plam[h, i, j]``
+  (with each vertex's two smallest pair dispersions and where the smallest is,
+  ``lam[h, 1:, i]``), and ``theta[h]``, row by row (a new observation changes a whole row of ``plam``,
   so sharing would not pay).
 
 A level is expanded in three passes.  *Count*: each parent yields a few
@@ -140,15 +141,18 @@ def _release(ctab, cm, ip, h, x):
 
 
 @njit(cache=True)
-def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, sw, Sw, su, Su, cov, mins, arg1):
+def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, sw, Sw, su, Su, cov):
     """Theta of row ``h`` after observation ``f`` is assigned to vertex ``w``
     (``w == nv``: a new vertex), with dispersion ``norm``.  Fills ``newlam[0]`` and ``newpair[j]`` with the
     changed dispersions.  The order of additions matches the reference engine,
     which first adds ``f`` to the vertex's statistics.  ``sw`` .. ``cov`` are
     working space (M and M x M); with the trace only their diagonals are
-    computed, all the trace reads.  Unless ``arg1[0]`` is below -1, ``mins`` and
-    ``arg1`` hold each vertex's smallest and second smallest pair dispersion
-    (:func:`_row_minima`), so the minimum without ``w`` costs O(1), not O(nv)."""
+    computed, all the trace reads.  Each vertex's smallest and second smallest
+    pair dispersions are kept with the row (``lam[h, 1:]``, see
+    :func:`_assign_features`), so the minimum without ``w`` costs O(1), not
+    O(nv): theta of a candidate is O(nv) instead of O(nv^2).  The minimum of a
+    set of floats does not depend on the order it is taken in, so it is the
+    same number as the reference engine's loop over the pairs."""
     m = f.shape[0]
     full = norm != TRACE
     k = nv + 1 if w == nv else nv
@@ -185,46 +189,36 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
         if i == w:
             continue
         mn = newpair[i]
-        if arg1[0] >= -1:  # the row's minima are known: the smallest over j != i, w in O(1)
-            other = mins[1, i] if arg1[i] == w else mins[0, i]
-            if other < mn:
-                mn = other
-        else:
-            for j in range(nv):
-                if j != i and j != w and plam[h, i, j] < mn:
-                    mn = plam[h, i, j]
-        val = lam[h, i] / mn
+        other = lam[h, 2, i] if lam[h, 3, i] == w else lam[h, 1, i]  # the smallest over j != i, w
+        if other < mn:
+            mn = other
+        val = lam[h, 0, i] / mn
         if val > best:
             best = val
     return best
 
 
-@njit(cache=True)
-def _row_minima(plam, h, nv, mins, arg1):
-    """For each vertex ``i`` of row ``h``: the smallest pair dispersion
-    ``plam[h, i, j]`` over ``j != i`` (``mins[0, i]``, at ``j = arg1[i]``) and
-    the second smallest (``mins[1, i]``; equal to the first on a tie).  A
-    parent scoring several candidates (joins to several vertices, a new
-    vertex) then finds each candidate's minimum without ``w`` in O(1).  The
-    minimum of a set of floats does not depend on the order it is taken in, so
-    theta is the same number as the direct loop's."""
-    for i in range(nv):
-        m1 = np.inf
-        m2 = np.inf
-        a1 = -1
-        for j in range(nv):
-            if j == i:
-                continue
-            v = plam[h, i, j]
-            if v < m1:
-                m2 = m1
-                m1 = v
-                a1 = j
-            elif v < m2:
-                m2 = v
-        mins[0, i] = m1
-        mins[1, i] = m2
-        arg1[i] = a1
+@njit(cache=True, inline="always")
+def _vertex_minima(plam, lam, h, nv, i):
+    """Vertex ``i``'s smallest pair dispersion ``plam[h, i, j]`` over ``j != i``
+    (``lam[h, 1, i]``, at ``j = lam[h, 3, i]``) and the second smallest
+    (``lam[h, 2, i]``, equal to the first on a tie), from scratch."""
+    m1 = np.inf
+    m2 = np.inf
+    a1 = -1
+    for j in range(nv):
+        if j == i:
+            continue
+        v = plam[h, i, j]
+        if v < m1:
+            m2 = m1
+            m1 = v
+            a1 = j
+        elif v < m2:
+            m2 = v
+    lam[h, 1, i] = m1
+    lam[h, 2, i] = m2
+    lam[h, 3, i] = a1
 
 
 @njit(cache=True, inline="always")
@@ -260,9 +254,6 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
     newpair = np.empty(vmax + 1 if use_feat else 0)
     m = f.shape[0] if use_feat else 0
     sw, su, Sw, Su, cov = np.empty(m), np.empty(m), np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
-    mins = np.empty((2, vmax + 1 if use_feat else 0))
-    arg1 = np.empty(vmax + 1 if use_feat else 0, np.int64)
-    no_mins = np.full(1, -2, np.int64)  # arg1[0] < -1: no minima, the direct loop
     nb = 0
     for h in range(H):
         row = slot[h]
@@ -282,14 +273,13 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
             if use_feat:
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
-                                          Su, cov, mins, no_mins)
+                                          Su, cov)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
             else:
                 b_theta[nb] = 1.0
             nb += 1
             continue
         if use_feat:
-            _row_minima(plam, row, x, mins, arg1)  # a join or new vertex: several candidates share them
             for w in range(x):
                 cw, ow = _rec(ctab, row, w, rs)
                 if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
@@ -302,7 +292,7 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
-                                          Su, cov, mins, arg1)
+                                          Su, cov)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
@@ -328,7 +318,7 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
         if use_feat:
             b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
-                                      Su, cov, mins, arg1)
+                                      Su, cov)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
         else:
             b_theta[nb] = 1.0
@@ -436,21 +426,46 @@ def _select(nb, bi, bf, order, take, ip, fp, held_smallest):
 
 
 @njit(cache=True)
-def _assign_features(h, w, f, th, lam_w, pair_w, nv, cnt, fsum, fout, lam, plam, theta):
-    """Add observation ``f`` to vertex ``w`` of row ``h`` (``nv`` vertices); its new dispersions
-    ``lam_w`` and ``pair_w[j]`` were computed in pass 1."""
+def _assign_features(h, w, f, th, lam_w, pair_w, nv, new, cnt, fsum, fout, lam, plam, theta):
+    """Add observation ``f`` to vertex ``w`` of row ``h`` (``nv`` vertices, ``w``
+    among them; ``new``: a vertex just made); its new dispersions ``lam_w`` and
+    ``pair_w[j]`` were computed in pass 1.
+
+    Each other vertex's two smallest pair dispersions are updated for the one
+    that changed, in O(1) unless the changed one held a minimum and grew (then
+    that vertex's are found again, O(nv)); ``w``'s own from scratch."""
     m = f.shape[0]
     cnt[h, w] += 1
     for a in range(m):
         fsum[h, w, a] += f[a]
         for b in range(m):
             fout[h, w, a, b] += f[a] * f[b]
-    lam[h, w] = lam_w
+    lam[h, 0, w] = lam_w
     for j in range(nv):
         if j == w:
             continue
-        plam[h, w, j] = pair_w[j]
-        plam[h, j, w] = pair_w[j]
+        o = np.inf if new else plam[h, j, w]  # a new vertex's column holds stale numbers
+        n = pair_w[j]
+        plam[h, w, j] = n
+        plam[h, j, w] = n
+        m1, m2 = lam[h, 1, j], lam[h, 2, j]
+        if lam[h, 3, j] == w:  # w held j's minimum
+            if n <= m2:
+                lam[h, 1, j] = n
+            else:
+                _vertex_minima(plam, lam, h, nv, j)
+        elif n < m1:
+            lam[h, 2, j] = m1
+            lam[h, 1, j] = n
+            lam[h, 3, j] = w
+        elif o > m2:
+            if n < m2:
+                lam[h, 2, j] = n
+        elif n <= o:  # w may have held the second smallest: it is n now
+            lam[h, 2, j] = n
+        else:
+            _vertex_minima(plam, lam, h, nv, j)
+    _vertex_minima(plam, lam, h, nv, w)
     theta[h] = th
 
 
@@ -552,7 +567,7 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
                         cnt[dst, :x] = cnt[src, :x]
                         fsum[dst, :x] = fsum[src, :x]
                         fout[dst, :x] = fout[src, :x]
-                        lam[dst, :x] = lam[src, :x]
+                        lam[dst, :, :x] = lam[src, :, :x]
                         plam[dst, :x, :x] = plam[src, :x, :x]
                         theta[dst] = theta[src]
                 new_slot[out] = dst
@@ -619,8 +634,8 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
         if hdr[h, H_NV] > widest:
             widest = hdr[h, H_NV]
         if use_feat:
-            _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], hdr[h, H_NV], cnt, fsum, fout, lam, plam,
-                             theta)
+            _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], hdr[h, H_NV], kind == NEW, cnt, fsum, fout,
+                             lam, plam, theta)
     ip[IP_H] = out
     ip[IP_COPIES] = copies
     ip[IP_WIDEST] = widest
@@ -743,7 +758,7 @@ class Store:
         self.cnt = np.zeros((fr, fv), np.int32)
         self.fsum = np.zeros((fr, fv, mm))
         self.fout = np.zeros((fr, fv, mm, mm))
-        self.lam = np.zeros((fr, fv))
+        self.lam = np.zeros((fr, 4, fv))  # per vertex: dispersion, two smallest pair dispersions, the argmin
         self.plam = np.zeros((fr, fv, fv))
         self.theta = np.ones(fr)
         self.ip = np.zeros(IP_SIZE, np.int64)  #: the engine's state (held count, current slots, free chunks...)
@@ -815,7 +830,7 @@ class Store:
             new.cnt[:n, :ov] = self.cnt[src, :ov]
             new.fsum[:n, :ov] = self.fsum[src, :ov]
             new.fout[:n, :ov] = self.fout[src, :ov]
-            new.lam[:n, :ov] = self.lam[src, :ov]
+            new.lam[:n, :, :ov] = self.lam[src, :, :ov]
             new.plam[:n, :ov, :ov] = self.plam[src, :ov, :ov]
             new.theta[:n] = self.theta[src]
         return new, len(free)
@@ -870,7 +885,7 @@ class FastEngine:
             st.cnt[0, 0] = 1
             st.fsum[0, 0] = f
             st.fout[0, 0] = np.outer(f, f)
-            st.lam[0, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm)
+            st.lam[0, :, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm), np.inf, np.inf, -1
             st.theta[0] = 1.0
         self.store = st
         self._blocks = _Blocks()
