@@ -11,6 +11,13 @@ inconsistent at once and the set dies out.  The manager then reports status
 ``recover=true`` it re-runs the log so far with ``2n`` (doubling again while
 the re-run also dies out, up to ``MAX_RECOVER_N``) and carries on; each
 recovery is recorded as ``(step, new n)``.
+
+**Planarity.**  ``planar=true`` (every manager) never keeps a candidate whose
+known part has positive genus (:mod:`.genus`): a prior for worlds known to be
+planar, which loses the truth of a world that is not.  ``planar_pruned[t]``
+counts the candidates it dropped at level ``t``.  The fast engine does not
+have the test yet, so ``planar=true`` needs ``engine=reference`` until it does
+(an error says so; nothing ignores the option).
 """
 
 from __future__ import annotations
@@ -20,8 +27,9 @@ from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from ..errors import OptionError
 from ..protocols import Observation
 from .fast import FastEngine
 from .policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
@@ -30,6 +38,16 @@ from .theta import Dispersion
 
 MAX_RECOVER_N = 1 << 20
 ENGINES = {"fast": FastEngine, "reference": ReferenceEngine}
+#: engines without the planarity test yet
+NO_PLANAR = frozenset({"fast"})
+
+
+def engine_class(name: str, policy: Policy) -> Any:
+    """The engine ``name``, refusing a policy it cannot carry out (``planar`` on an
+    engine without the genus test) instead of silently ignoring part of it."""
+    if policy.planar and name in NO_PLANAR:
+        raise OptionError(f"planar=true is not yet supported by the {name} engine; use engine=reference")
+    return ENGINES[name]
 
 
 class _Common(BaseModel):
@@ -38,6 +56,14 @@ class _Common(BaseModel):
     multigraph: bool = Field(False, description="allow self-loops and parallel edges in hypotheses")
     w1: float = Field(1e6, gt=0, description="ranking weight on 1/vertices")
     w2: float = Field(1.0, ge=0, description="ranking weight on 1/(pending+1)")
+    planar: bool = Field(False, description="never keep a hypothesis whose known part has positive genus: for "
+                         "worlds known to be planar (loses the truth of one that is not); engine=reference for now")
+
+    @model_validator(mode="after")
+    def _engine_can(self) -> "_Common":
+        # an OptionError (not a ValueError) passes through pydantic as the one-line message it is
+        engine_class(self.engine, Policy(planar=self.planar))
+        return self
 
 
 class FullOptions(_Common):
@@ -64,7 +90,7 @@ class HMAOptions(_Common):
 
 
 def policy_for(kind: str, opts: BaseModel) -> Policy:
-    common = dict(w1=opts.w1, w2=opts.w2, multigraph=opts.multigraph)  # type: ignore[attr-defined]
+    common = dict(w1=opts.w1, w2=opts.w2, multigraph=opts.multigraph, planar=opts.planar)  # type: ignore[attr-defined]
     if kind == "full":
         return Policy(keep=KEEP_ALL, cap=opts.cap, **common)  # type: ignore[attr-defined]
     if kind == "dst":
@@ -79,6 +105,7 @@ class TreeManager:
     """Online inference over the exploration tree with one selection policy."""
 
     def __init__(self, policy: Policy, engine: str = "fast", recover: bool = False) -> None:
+        engine_class(engine, policy)  # refuse what the engine cannot do before the first observation
         self.policy = policy
         self.engine_name = engine
         self.recover = recover
@@ -86,6 +113,8 @@ class TreeManager:
         self.actions: list[int] = []
         self.level_sizes: list[int] = []
         self.candidate_sizes: list[int] = []
+        #: planar_pruned[t]: candidates of level t dropped for raising the genus (all 0 without ``planar``)
+        self.planar_pruned: list[int] = []
         self.status = "ok"
         self.exhausted_step: int | None = None
         self.recoveries: list[tuple[int, int]] = []
@@ -99,9 +128,10 @@ class TreeManager:
         t0 = time.perf_counter()
         self.observations = [obs]
         self.actions = []
-        self._engine = ENGINES[self.engine_name](self.policy, obs.degree, self._features(obs))
+        self._engine = engine_class(self.engine_name, self.policy)(self.policy, obs.degree, self._features(obs))
         self.level_sizes = [1]
         self.candidate_sizes = [1]
+        self.planar_pruned = [0]
         self._account()
         self.wall_s += time.perf_counter() - t0
 
@@ -112,12 +142,14 @@ class TreeManager:
         if self.status != "exhausted":
             n_cand = self._engine.step(int(action), obs.degree, self._features(obs))
             self.candidate_sizes.append(n_cand)
+            self.planar_pruned.append(self._engine.planar_pruned if self.policy.planar else 0)
             self.level_sizes.append(len(self._engine))
             if len(self._engine) == 0:
                 self._die_out()
             self._account()
         else:
             self.candidate_sizes.append(0)
+            self.planar_pruned.append(0)
             self.level_sizes.append(0)
         self.wall_s += time.perf_counter() - t0
 
@@ -160,12 +192,13 @@ class TreeManager:
         while n < MAX_RECOVER_N:
             n *= 2
             pol = replace(self.policy, n=n)
-            sizes, cands, eng = replay(pol, self.engine_name, self.observations, self.actions)
+            pruned: list[int] = []
+            sizes, cands, eng = replay(pol, self.engine_name, self.observations, self.actions, pruned)
             self.peak_bytes = max(self.peak_bytes, eng.nbytes())
             if len(eng):
                 self.policy = pol
                 self._engine = eng
-                self.level_sizes, self.candidate_sizes = sizes, cands
+                self.level_sizes, self.candidate_sizes, self.planar_pruned = sizes, cands, pruned
                 self.max_held = max(self.max_held, max(sizes))
                 self.recoveries.append((step, n))
                 return
@@ -173,24 +206,29 @@ class TreeManager:
         self.exhausted_step = step
 
 
-def replay(policy: Policy, engine: str, observations: list[Observation], actions: list[int]
-           ) -> tuple[list[int], list[int], Any]:
+def replay(policy: Policy, engine: str, observations: list[Observation], actions: list[int],
+           planar_pruned: list[int] | None = None) -> tuple[list[int], list[int], Any]:
     """Run an engine over a whole log; returns (level sizes, candidate counts, engine).
-    Stops early (padding with zeros) if the set dies out."""
+    Stops early (padding with zeros) if the set dies out.  ``planar_pruned``, when
+    given, receives the candidates each level dropped for raising the genus."""
     use = policy.use_features
 
     def feats(o: Observation) -> np.ndarray | None:
         return None if not use or o.features is None else np.asarray(o.features, dtype=float)
 
-    eng = ENGINES[engine](policy, observations[0].degree, feats(observations[0]))
-    sizes, cands = [1], [1]
+    eng = engine_class(engine, policy)(policy, observations[0].degree, feats(observations[0]))
+    sizes, cands, pruned = [1], [1], [0]
     for a, o in zip(actions, observations[1:]):
         if len(eng) == 0:
             sizes.append(0)
             cands.append(0)
+            pruned.append(0)
             continue
         cands.append(eng.step(a, o.degree, feats(o)))
         sizes.append(len(eng))
+        pruned.append(eng.planar_pruned if policy.planar else 0)
+    if planar_pruned is not None:
+        planar_pruned[:] = pruned
     return sizes, cands, eng
 
 

@@ -13,7 +13,10 @@ pending gateways.  The defaults ``W1 = 1e6, W2 = 1`` make the order strictly
 lexicographic (fewer vertices, then fewer pending gateways) for every model
 below 1000 vertices.  With features, ``theta > omega`` prunes a candidate and
 ``h_w`` is divided by ``theta``; ``dispersion`` names the covariance norm theta
-is built from (:mod:`.theta`).
+is built from (:mod:`.theta`).  With ``planar``, a candidate whose known part
+has positive genus is never kept (:mod:`.genus`): a prior for worlds known to
+be planar, applied before any other selection, so DST's threshold and the top N
+see planar candidates only.
 
 Ties are broken by the parent's rank, then by the candidate's place among its
 parent's children: the edge already joined (one child), or joins to existing
@@ -48,6 +51,8 @@ class Policy:
     dst_smallest: Literal["held", "level"] = "held"
     #: the norm of the per-vertex sample covariance theta uses (``theta.DISPERSIONS``)
     dispersion: Dispersion = "trace"
+    #: prune candidates whose known part (joined ports, cyclic orders kept) has genus > 0
+    planar: bool = False
 
     @property
     def norm(self) -> int:

@@ -2,7 +2,10 @@
 
 Short and obvious on purpose: it is the oracle the fast engine
 (:mod:`topobench.mapping.fast`) is tested against, candidate for candidate.
-The expansion is docs/conventions.md's word for word.
+The expansion is docs/conventions.md's word for word.  Under the ``planar``
+option each join child is tested with :func:`~.genus.join_keeps_planar` on its
+parent (held parents have genus 0, so the test is exact; the tests check it
+against a full retrace of every candidate).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import TreeTooLargeError
+from .genus import encode, join_keeps_planar
 from .policy import KEEP_ALL, KEEP_DST, Policy, topo_weight
 from .theta import theta_from_stats
 
@@ -28,6 +32,8 @@ class Hyp:
     sums: list[np.ndarray] = field(default_factory=list)
     outers: list[np.ndarray] = field(default_factory=list)
     theta: float | None = None
+    #: the join that made this child raised the known part's genus (set by ``children`` under ``planar``)
+    genus_raised: bool = False
 
     @property
     def pending(self) -> int:
@@ -59,8 +65,11 @@ def root(degree: int, f: np.ndarray | None, norm: int) -> Hyp:
     return h
 
 
-def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, norm: int) -> list[Hyp]:
-    """Every consistent child after action ``r`` and observed degree ``d``, in candidate order."""
+def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, norm: int,
+             planar: bool = False) -> list[Hyp]:
+    """Every consistent child after action ``r`` and observed degree ``d``, in candidate order.
+    With ``planar`` (``h`` of genus 0), a join child that raises the genus is marked ``genus_raised``;
+    it is still a candidate (counted like one theta prunes)."""
     v, ref = h.position
     p = (ref + r) % h.degrees[v]
     joined = h.partner[v][p]
@@ -74,6 +83,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, nor
             out.append(c)
         return out
     neighbours = {q[0] for q in h.partner[v] if q is not None}
+    code, stride = encode(h.degrees, h.partner) if planar else ([], 0)
     for w in range(len(h.degrees)):
         if h.degrees[w] != d or (not multigraph and (w == v or w in neighbours)):
             continue
@@ -83,6 +93,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, nor
                 c.partner[v][p], c.partner[w][s] = (w, s), (v, p)
                 c.position = (w, s)
                 c.observe(w, f, norm)
+                c.genus_raised = planar and not join_keeps_planar(code, h.degrees, stride, v, p, w, s)
                 out.append(c)
     c = h.copy()
     new = len(c.degrees)
@@ -108,18 +119,23 @@ class ReferenceEngine:
     def __init__(self, policy: Policy, degree: int, features: np.ndarray | None) -> None:
         self.policy = policy
         self.hyps = [root(degree, features, policy.norm)]
+        self.planar_pruned = 0  #: candidates the last step dropped for raising the genus (``planar``)
 
     def candidates(self, parents: list[Hyp], r: int, d: int, f: np.ndarray | None) -> list[Hyp]:
         """The children of ``parents`` (a level, in rank order) in generation order:
         parent by parent, each parent's in candidate order — the order ranking ties keep,
         and the order Table III's "first hypotheses generated" are counted in."""
-        return [c for h in parents for c in children(h, r, d, f, self.policy.multigraph, self.policy.norm)]
+        pol = self.policy
+        return [c for h in parents for c in children(h, r, d, f, pol.multigraph, pol.norm, pol.planar)]
 
     def step(self, r: int, d: int, f: np.ndarray | None) -> int:
         """Expand every hypothesis; keep what the policy keeps.  Returns the number of candidates."""
         pol = self.policy
         cands = self.candidates(self.hyps, r, d, f)
         n_cand = len(cands)
+        if pol.planar:
+            cands = [c for c in cands if not c.genus_raised]
+            self.planar_pruned = n_cand - len(cands)
         if pol.use_features:
             cands = [c for c in cands if c.theta is None or c.theta <= pol.omega]
         if pol.keep == KEEP_DST and cands:
