@@ -58,9 +58,13 @@ so the fast engine can compile the latter with numba on its own rows):
 * :func:`genus` also takes ``n``, the number of vertices (rows past it are
   never read).
 
-Everything :func:`join_keeps_planar` and its helper touch is plain integer
-indexing and loops, so ``numba.njit(join_keeps_planar)`` compiles it as it is
-(a test does).
+:func:`join_keeps_planar` and :func:`next_joined` are plain integer indexing
+and loops, marked with numba's ``register_jitable``: called from Python (the
+reference engine) they are ordinary functions; called from an ``njit`` kernel
+they are compiled into it, so the fast engine's hook is a call such as
+``join_keeps_planar(part[h], deg[h], STRIDE, v, p, w, s)`` inside its count
+and materialise loops (its ``PENDING`` and ``ABSENT`` are both negative).  A
+test compiles them.
 """
 
 from __future__ import annotations
@@ -68,9 +72,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from numba.extending import register_jitable
+
 Port = tuple[int, int]
 
 
+@register_jitable
 def next_joined(partner: Any, deg: Any, u: int, q: int) -> int:
     """The first joined port of ``u`` after ``q`` (cyclically, ``q`` itself last),
     or -1 when ``u`` has no joined port.  ``q`` may be pending."""
@@ -82,6 +89,7 @@ def next_joined(partner: Any, deg: Any, u: int, q: int) -> int:
     return -1
 
 
+@register_jitable
 def join_keeps_planar(partner: Any, deg: Any, stride: int, v: int, p: int, w: int, s: int) -> bool:
     """Whether joining pending ``(v, p)`` to pending ``(w, s)`` keeps a known part of
     genus 0 at genus 0 (the module docstring: both corners on one face).

@@ -17,6 +17,13 @@ identifiable worlds that another map of their own size looks exactly like.
 Computed once by :func:`write_suites` and stored sparse; the content hashes
 cover the worlds only, so they are unchanged by it.
 
+Likewise ``genus`` maps the index of every world whose rotation system is not
+planar to its genus (:mod:`topobench.mapping.genus`); every other world's is 0.
+Every ``paper-*`` world is planar (a Delaunay graph, ports by angle).  A
+competition may declare a suite planar only when each of its worlds is
+(:mod:`topobench.competitions`), so the managers' ``planar`` prior is never
+applied to a world it would misjudge unless someone asks for it by hand.
+
 World ``i`` of a suite is drawn from ``numpy.random.default_rng([seed, i])``.
 """
 
@@ -31,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import WorldError
+from ..mapping.genus import world_genus
 from ..worlds.generators import generate
 from ..worlds.world import World, WorldSpec
 
@@ -128,6 +136,15 @@ class Suite:
     #: ``minimal_vertices`` and ``not_unique`` of the manifest (see the module docstring); None: not stored
     minimal_vertices: dict[str, dict[str, int]] | None = field(default=None, repr=False)
     not_unique: dict[str, list[int]] | None = field(default=None, repr=False)
+    #: the manifest's ``genus`` (index -> genus, for the non-planar worlds only); None: not stored
+    genus: dict[str, int] | None = field(default=None, repr=False)
+
+    @property
+    def planar(self) -> tuple[bool, ...]:
+        """Per world: whether its rotation system is planar (genus 0), stored or computed."""
+        if self.genus is None:
+            return tuple(world_genus(w) == 0 for w in self.worlds)
+        return tuple(str(i) not in self.genus for i in range(len(self.worlds)))
 
     def __len__(self) -> int:
         return len(self.worlds)
@@ -173,7 +190,8 @@ def load_builtin_suite(name: str) -> Suite:
     if digest != entry["sha256"]:
         raise WorldError(f"suite {name!r}: content hash {digest[:12]} does not match the manifest's {entry['sha256'][:12]}")
     return Suite(name, entry["version"], digest, tuple(World.from_spec(s) for s in specs),
-                 minimal_vertices=entry.get("minimal_vertices"), not_unique=entry.get("not_unique"))
+                 minimal_vertices=entry.get("minimal_vertices"), not_unique=entry.get("not_unique"),
+                 genus=entry.get("genus"))
 
 
 def builtin_suite_names() -> list[str]:
@@ -198,6 +216,19 @@ def identifiability_entries(worlds: list[World]) -> dict[str, Any]:
     }
 
 
+def genus_entries(worlds: list[World]) -> dict[str, int]:
+    """The manifest's sparse ``genus``: index -> genus of every non-planar world."""
+    return {str(i): g for i, g in enumerate(world_genus(w) for w in worlds) if g}
+
+
+def planarity(source: Any) -> tuple[bool, ...]:
+    """Per world of any suite (a :class:`Suite`, or a plugin's world source without a
+    manifest): whether its rotation system is planar."""
+    if isinstance(source, Suite):
+        return source.planar
+    return tuple(world_genus(source[i]) == 0 for i in range(len(source)))
+
+
 def write_suites(out: Path = DATA) -> dict[str, Any]:
     """Rebuild every suite from its recipe and write the data files and manifest."""
     out.mkdir(parents=True, exist_ok=True)
@@ -214,6 +245,7 @@ def write_suites(out: Path = DATA) -> dict[str, Any]:
             "sha256": suite_hash(specs),
             "recipe": RECIPES[name].to_json(),
             **identifiability_entries([World.from_spec(s) for s in specs]),
+            "genus": genus_entries([World.from_spec(s) for s in specs]),
         }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return manifest
