@@ -108,10 +108,11 @@ def _suite_rows(cat: Any) -> list[dict[str, Any]]:
 
 @app.command()
 def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> None:
-    """The registered world suites: version, worlds, vertex/edge counts and content hash."""
+    """The registered world suites: version, worlds, vertex/edge counts, planar worlds and content hash."""
     from .harness.catalog import referee_registry
     from .identify import source_identifiability
     from .reports import suites_table
+    from .suites import planarity
 
     reg = referee_registry(_catalog())
     rows = []
@@ -123,7 +124,7 @@ def suites(as_json: bool = typer.Option(False, "--json", help="print JSON")) -> 
         ne = [w.n_edges for w in worlds]
         rows.append({"name": name, "plugin": e.plugin, "version": s.version, "worlds": len(s),
                      "vertices": [min(nv), max(nv)], "edges": [min(ne), max(ne)], "sha256": s.sha256,
-                     "identifiability": source_identifiability(s)})
+                     "identifiability": source_identifiability(s), "planar": list(planarity(s))})
     if as_json:
         _emit_json(rows)
     else:
@@ -504,16 +505,20 @@ def world_info(
     world: str = typer.Argument(..., help="SUITE:INDEX or a world file (JSON, node-link JSON, GraphML)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Size and identifiability of a world under simple and multigraph hypotheses.
+    """Size, genus and identifiability of a world under simple and multigraph hypotheses.
 
     Identifiable: no smaller map of the class predicts the same observations
-    (degrees) from the anchored start; minimal_vertices is that smallest map's size."""
+    (degrees) from the anchored start; minimal_vertices is that smallest map's size.
+    Genus: of the world's rotation system (0: planar, so the managers' planar
+    option never prunes its truth)."""
     from .harness.worlds import resolve_world
     from .identify import world_facts
+    from .mapping.genus import world_genus
     from .reports import print_world_info
 
     w = resolve_world(world, _registry())
-    doc = {"world": world, "name": w.name, "edges": w.n_edges, **world_facts(w)}
+    g = world_genus(w)
+    doc = {"world": world, "name": w.name, "edges": w.n_edges, "genus": g, "planar": g == 0, **world_facts(w)}
     if as_json:
         _emit_json(doc)
     else:

@@ -31,6 +31,13 @@ suites, then name.
 medians a seeded percentile bootstrap, over worlds when trials share them.  The
 method is stated under every table.
 
+**Public knowledge.**  When a competition declares a suite planar, managers
+with a ``planar`` option run with ``planar=true`` there (they prune hypotheses
+of positive genus; :mod:`topobench.competitions`).  The board then has a
+*planar* column saying, per entry, whether its trials ran with that prior
+(read from each record's manager options), so a score that used it is never
+mistaken for one that did not.
+
 **Rendering.** The terminal board shows the columns a reader needs (``wide`` adds
 plugin, trials and resource columns); names are never cut and every table has a
 legend of its columns, the ranking rule and the interval method as its caption.
@@ -111,9 +118,15 @@ def _fraction(flags: list[bool], worlds: list[Any]) -> tuple[float, intervals.In
     return sum(flags) / len(flags), intervals.proportion(flags, worlds)
 
 
+def used_planar(rec: Mapping[str, Any]) -> bool:
+    """Whether a record's manager ran with the planar prior (``planar=true``)."""
+    return (rec.get("manager_options") or {}).get("planar") is True
+
+
 def entry_row(entry: str, plugin: str, version: str, trials: list[tuple[Any, dict[str, Any]]],
-              rule: Rule) -> dict[str, Any]:
-    """One board row from ``(world label, result)`` pairs of one entry on one suite."""
+              rule: Rule, planar: int = 0) -> dict[str, Any]:
+    """One board row from ``(world label, result)`` pairs of one entry on one suite;
+    ``planar``: how many of those trials' managers ran with ``planar=true``."""
     worlds = [w for w, _ in trials]
     results = [r for _, r in trials]
     n = len(results)
@@ -146,6 +159,7 @@ def entry_row(entry: str, plugin: str, version: str, trials: list[tuple[Any, dic
         "peak_state_kb": max((r.get("peak_bytes", 0) for r in results), default=0) / 1024,
         "wall_s": sum(r.get("wall_s", 0.0) for r in results),
         "failures": _failures(results),
+        "planar": planar,
         "methods": {"score": s_ci.method, "cost": cost_ci.method},
     }
 
@@ -167,10 +181,13 @@ def _shipped_rank_by(name: str, version: str) -> str:
 
 
 def _settings(recs: list[dict[str, Any]], track: str) -> str:
-    """What a track holds fixed, read from its records (e.g. ``manager hma n=100, stop cover:20000``)."""
+    """What a track holds fixed, read from its records (e.g. ``manager hma n=100, stop cover:20000``):
+    the options every record shares (``planar``, added per suite, is the board's own column)."""
     r = recs[0]
     kind = "strategy" if track == "managers" else "manager"
-    opts = " ".join(f"{k}={v}" for k, v in sorted((r.get(f"{kind}_options") or {}).items()))
+    common = [(k, v) for k, v in sorted((r.get(f"{kind}_options") or {}).items())
+              if all((x.get(f"{kind}_options") or {}).get(k, object()) == v for x in recs)]
+    opts = " ".join(f"{k}={v}" for k, v in common)
     feats = r.get("features")
     text = f"{kind} {r.get(kind, '?')}{' ' + opts if opts else ''}, stop {r.get('stop', '?')}"
     return text + (f", features {' '.join(f'{k}={v}' for k, v in feats.items())}" if feats else "")
@@ -197,6 +214,7 @@ def _standing(rule: Rule, by_suite: dict[str, dict[tuple[str, str, str], list[tu
             "per_suite": {s: m["score"] for s, m in mine.items()},
             "mean_position": statistics.fmean(rows[s].index(m) + 1 for s, m in mine.items()),
             "failures": dict(sorted(sum((Counter(m["failures"]) for m in mine.values()), Counter()).items())),
+            "planar": sum(m.get("planar", 0) for m in mine.values()),
         })
     out.sort(key=lambda r: (r["suites"] < len(by_suite), -r["score"], r["mean_position"], r["entry"]))
     return out
@@ -220,6 +238,7 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
     records = sorted(records, key=_canonical)  # the order the trials finished in must not move an interval
     groups: dict[tuple[str, str], dict[tuple[str, str, str], list[tuple[Any, dict[str, Any]]]]] = defaultdict(
         lambda: defaultdict(list))
+    planar: Counter[tuple[str, str, tuple[str, str, str]]] = Counter()  #: trials run with planar=true
     track_recs: dict[str, list[dict[str, Any]]] = defaultdict(list)
     suites: dict[str, dict[str, Any]] = {}
     worlds: dict[str, dict[Any, bool | None]] = defaultdict(dict)
@@ -228,8 +247,9 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
     for rec in records:
         comps.add((rec["competition"], rec["competition_version"]))
         world = rec.get("world", rec["key"])  # hand-made records without a world: each trial its own
-        groups[(rec["track"], rec["suite"])][(rec["entry"], rec["plugin"], rec["plugin_version"])].append(
-            (world, rec["result"]))
+        who = (rec["entry"], rec["plugin"], rec["plugin_version"])
+        groups[(rec["track"], rec["suite"])][who].append((world, rec["result"]))
+        planar[(rec["track"], rec["suite"], who)] += used_planar(rec)
         track_recs[rec["track"]].append(rec)
         suites[rec["suite"]] = {"version": rec["suite_version"], "sha256": rec["suite_hash"]}
         ident = rec["result"].get("identifiable")
@@ -256,7 +276,7 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
         rule = Rule(track, wanted if has_top else "solved", halting)
         by_suite = {s: by_entry for (t, s), by_entry in sorted(groups.items()) if t == track}
         for suite, by_entry in by_suite.items():
-            rows = [entry_row(e, p, v, rs, rule) for (e, p, v), rs in by_entry.items()]
+            rows = [entry_row(*who, rs, rule, planar[(track, suite, who)]) for who, rs in by_entry.items()]
             tracks[track][suite] = sorted(rows, key=lambda r, ru=rule: _order(r, ru))
         standings[track] = _standing(rule, by_suite, tracks[track], descriptions or {})
         rules[track] = {"measure": rule.measure, "halting": rule.halting, "label": rule.label, "cost": rule.cost,
@@ -352,8 +372,20 @@ def _columns(rule: dict[str, Any], rows: list[dict[str, Any]], standing: bool,
                    lambda i, r: _fmt(r["peak_rss_mb"], ".0f"), wide=True),
             Column("wall s", "total inference wall time", lambda i, r: f"{r['wall_s']:.1f}", wide=True),
         ]
+    if any(r.get("planar") for r in rows):
+        cols.append(Column("planar", _PLANAR, lambda i, r: _planar_cell(r), right=False))
     cols.append(Column("failures", _FAILURES, lambda i, r: failures_text(r["failures"]), right=False))
     return cols
+
+
+_PLANAR = ("whether the manager ran with planar=true, pruning every hypothesis of positive genus: the competition "
+           "declares the suite's worlds planar (public knowledge), so the score used that prior")
+
+
+def _planar_cell(row: dict[str, Any]) -> str:
+    """``yes`` (every trial used the planar prior), ``no``, or ``k/n``."""
+    k, n = row.get("planar", 0), row["trials"]
+    return "yes" if k == n else "no" if k == 0 else f"{k}/{n}"
 
 
 def _worlds_of(rows: list[dict[str, Any]]) -> tuple[int, int]:

@@ -12,12 +12,13 @@ from .protocols import TrialResult, TrialSpec
 
 def suites_table(rows: list[dict[str, Any]]) -> Table:
     t = Table(title="world suites")
-    for col in ("name", "plugin", "version", "worlds", "vertices", "edges", "sha256"):
-        t.add_column(col, justify="right" if col in ("worlds", "vertices", "edges") else "left")
+    for col in ("name", "plugin", "version", "worlds", "vertices", "edges", "planar", "sha256"):
+        t.add_column(col, justify="right" if col in ("worlds", "vertices", "edges", "planar") else "left")
     for r in rows:
         span = lambda a: str(a[0]) if a[0] == a[1] else f"{a[0]}-{a[1]}"  # noqa: E731
+        flat = sum(r["planar"])
         t.add_row(r["name"], r["plugin"], r["version"], str(r["worlds"]), span(r["vertices"]), span(r["edges"]),
-                  r["sha256"][:16])
+                  "all" if flat == r["worlds"] else f"{flat} of {r['worlds']}", r["sha256"][:16])
     return t
 
 
@@ -28,7 +29,9 @@ def reached(what: str, step: int | None) -> str:
 
 def print_world_info(console: Console, doc: dict[str, Any]) -> None:
     console.print(f"{doc['name']} ({doc['world']}): {doc['vertices']} vertices, {doc['edges']} edges"
-                  + ("" if doc["simple_graph"] else " (loops or parallel edges)"), markup=False, highlight=False)
+                  + ("" if doc["simple_graph"] else " (loops or parallel edges)")
+                  + ("; planar rotation system" if doc["planar"] else f"; rotation system of genus {doc['genus']}"),
+                  markup=False, highlight=False)
     console.print(f"  automaton: {doc['states']} states (vertex, entry port), {doc['classes']} after minimisation"
                   + (" (rigid: no other map of its size looks the same)" if doc["rigid"] else ""),
                   markup=False, highlight=False)

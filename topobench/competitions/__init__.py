@@ -19,6 +19,14 @@ Entries are explicit: installing a package enrols nothing.  A track without
 runs the named entries instead and ``--all-installed`` every installed one
 (the plugin author's local loop).
 
+**Public knowledge.**  A suite plan may declare ``"planar": true``: every world
+of the suite is planar (its rotation system has genus 0), which the suite's
+manifest records and validation checks against each planned world.  A manager
+whose options include ``planar`` then runs with ``planar=true`` on that suite
+(unless the track sets ``planar`` itself); that option is part of the trial's
+record and key, and the board marks the entries that used it.  A manager never
+runs with ``planar=true`` on a suite the competition does not declare planar.
+
 Trials are the first ``worlds`` worlds of each suite times ``repeats`` seeds.
 Trial seeds are common to all entries of a track (common random numbers): the
 seed of world ``i``, repeat ``k`` of suite ``s`` is drawn from
@@ -30,6 +38,7 @@ from __future__ import annotations
 import zlib
 from importlib import resources
 from pathlib import Path
+from collections.abc import Collection
 from typing import Any, Literal
 
 import numpy as np
@@ -61,6 +70,17 @@ class SuitePlan(BaseModel):
     suite: Name
     worlds: int | None = Field(None, ge=1, description="the first K worlds (all when null); at most the suite's size")
     repeats: int = Field(1, ge=1, le=MAX_REPEATS, description="seeds per world")
+    planar: bool = Field(False, description="public knowledge: every world of the suite is planar (genus 0), so "
+                         "managers with a planar option run with planar=true on it; checked against the worlds")
+
+
+def knowledge_options(options: dict[str, Any], plan: SuitePlan, option_names: Collection[str]) -> dict[str, Any]:
+    """The manager options a trial on ``plan``'s suite runs with: ``options`` plus
+    ``planar=true`` when the competition declares the suite planar and the manager
+    has a ``planar`` option that the track does not set itself."""
+    if plan.planar and "planar" in option_names and "planar" not in options:
+        return {**options, "planar": True}
+    return dict(options)
 
 
 class Track(BaseModel):
@@ -169,4 +189,5 @@ class Task(BaseModel):
     plugins: dict[str, str] = {}
 
 
-__all__ = ["Competition", "SuitePlan", "Task", "Track", "load_competition", "shipped_names", "trial_seed"]
+__all__ = ["Competition", "SuitePlan", "Task", "Track", "knowledge_options", "load_competition", "shipped_names",
+           "trial_seed"]

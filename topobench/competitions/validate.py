@@ -2,8 +2,9 @@
 
 :func:`~topobench.competitions.load_competition` checks what a file says on its
 own (structure, strict types, bounds, stop rules, names).  What it *refers to*
-is checked here: every suite, strategy and manager name, every option value,
-``--track`` and ``--entry``, and the number of trials — so a competition with
+is checked here: every suite, strategy and manager name, every option value
+(with the ``planar`` a declared-planar suite adds), every suite declared planar
+against its worlds, ``--track`` and ``--entry``, and the number of trials — so a competition with
 an unknown manager or ``n=-1`` fails with one line and exit status 2 instead of
 running every trial as ``error`` and writing a board.
 
@@ -22,7 +23,7 @@ from typing import Any, Protocol
 
 from ..errors import OptionError, clip
 from ..options import build_options
-from . import Competition, Track
+from . import Competition, SuitePlan, Track, knowledge_options
 
 #: most trials one ``compete`` may plan (entries x worlds x repeats, summed over tracks)
 MAX_TRIALS = 1_000_000
@@ -41,6 +42,14 @@ class EntryCatalog(Protocol):
 
     def suite_size(self, name: str) -> int:
         """How many worlds suite ``name`` holds."""
+        ...
+
+    def suite_planarity(self, name: str) -> tuple[bool, ...]:
+        """Per world of suite ``name``: whether its rotation system is planar."""
+        ...
+
+    def option_names(self, kind: str, name: str) -> list[str]:
+        """The option keys entry ``name`` of ``kind`` accepts."""
         ...
 
     def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
@@ -65,6 +74,14 @@ class RegistryCatalog:
 
     def suite_size(self, name: str) -> int:
         return len(self.reg.get("suite", name).create())
+
+    def suite_planarity(self, name: str) -> tuple[bool, ...]:
+        from ..suites import planarity
+
+        return planarity(self.reg.get("suite", name).create())
+
+    def option_names(self, kind: str, name: str) -> list[str]:
+        return list(self.reg.get(kind, name).options.model_fields)
 
     def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
         entry = self.reg.get(kind, name)
@@ -109,8 +126,33 @@ def resolve_entries(comp: Competition, catalog: EntryCatalog, entries: list[str]
     return out
 
 
-def _check_track(comp: Competition, track: Track, catalog: EntryCatalog) -> int:
-    """Check one track's fixed entries, options and suites; its worlds x repeats."""
+def _check_planar(where: str, sp: SuitePlan, count: int, catalog: EntryCatalog) -> None:
+    """A suite declared planar must be: each of the ``count`` planned worlds."""
+    if not sp.planar:
+        return
+    bad = [i for i, flat in enumerate(catalog.suite_planarity(sp.suite)[:count]) if not flat]
+    if bad:
+        raise OptionError(f"{where}: suite {sp.suite!r} is declared planar, but its world {bad[0]} is not (its "
+                          "rotation system has positive genus)")
+
+
+def _check_managers(where: str, sp: SuitePlan, managers: list[tuple[str, dict[str, Any]]],
+                    catalog: EntryCatalog) -> None:
+    """The options each manager runs with on ``sp``'s suite: valid, and ``planar=true``
+    only where the competition declares the suite planar."""
+    for name, options in managers:
+        values = knowledge_options(options, sp, catalog.option_names("manager", name))
+        if values.get("planar") is True and not sp.planar:
+            raise OptionError(f"{where}: manager {name!r} would run with planar=true on suite {sp.suite!r}, which "
+                              "the competition does not declare planar (set \"planar\": true on the suite if "
+                              "every world of it is)")
+        if values != options:
+            catalog.check_options("manager", name, values, f"{where}, suite {sp.suite!r}")
+
+
+def _check_track(comp: Competition, track: Track, catalog: EntryCatalog, entries: list[str]) -> int:
+    """Check one track's fixed entries, options and suites (``entries``: the ones it
+    runs); its worlds x repeats."""
     where = f"competition {comp.name!r}, track {track.name!r}"
     for kind, name, values in (("strategy", track.strategy, track.strategy_options),
                                ("manager", track.manager, track.manager_options)):
@@ -118,13 +160,18 @@ def _check_track(comp: Competition, track: Track, catalog: EntryCatalog) -> int:
             continue  # the compared kind: each entry runs with its default options
         _known(catalog, kind, name, where)
         catalog.check_options(kind, name, values, where)
+    managers = ([(e, {}) for e in entries] if track_kind(track) == "manager"
+                else [(track.manager, dict(track.manager_options))])
     runs = 0
     for sp in track.suites:
         _known(catalog, "suite", sp.suite, where)
         size = catalog.suite_size(sp.suite)
         if sp.worlds is not None and sp.worlds > size:
             raise OptionError(f"{where}: suite {sp.suite!r} has {size} worlds, fewer than the {sp.worlds} asked for")
-        runs += (size if sp.worlds is None else sp.worlds) * sp.repeats
+        count = size if sp.worlds is None else sp.worlds
+        _check_planar(where, sp, count, catalog)
+        _check_managers(where, sp, managers, catalog)
+        runs += count * sp.repeats
     return runs
 
 
@@ -148,7 +195,7 @@ def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str
                               f"({run}); installed: {', '.join(installed) or '(none)'}")
     total = 0
     for track in chosen:
-        runs = _check_track(comp, track, catalog)
+        runs = _check_track(comp, track, catalog, by_track[track.name])
         total += runs * len(by_track[track.name])
     if total > MAX_TRIALS:
         raise OptionError(f"competition {comp.name!r} plans {total} trials, over the limit of {MAX_TRIALS} "

@@ -146,6 +146,10 @@ class Catalog(EntryLookup[EntryInfo]):
             raise OptionError(error)
         return normal or {}
 
+    def option_names(self, kind: str, name: str) -> list[str]:
+        """The option keys of an entry, read from its options' JSON Schema (built-in or discovered)."""
+        return list(self.get(kind, name).options.get("properties", {}))
+
     def fingerprints(self, plugins: Iterable[str]) -> dict[str, str]:
         return {p: self.dists[p].content_hash for p in plugins}
 
@@ -378,6 +382,14 @@ class CatalogEntries:
 
     def suite_size(self, name: str) -> int:
         return len(self._suites.get("suite", name).create())
+
+    def suite_planarity(self, name: str) -> tuple[bool, ...]:
+        from ..suites import planarity
+
+        return planarity(self._suites.get("suite", name).create())
+
+    def option_names(self, kind: str, name: str) -> list[str]:
+        return self.cat.option_names(kind, name)
 
     def check_options(self, kind: str, name: str, values: dict[str, Any], where: str) -> None:
         from ..options import build_options

@@ -66,9 +66,13 @@ class InferResult:
     attempts: list[int]
 
     def to_json(self, top: int | None = None) -> dict[str, Any]:
+        """The ``infer --json`` document (docs/formats.md); ``planar_pruned`` (per level, the
+        candidates the planar option dropped) only from managers that count them."""
         m = self.manager
+        pruned = getattr(m, "planar_pruned", None)
         return {"level_sizes": list(m.level_sizes), "n": self.n, "status": m.status, "wall_s": m.wall_s,
-                "attempts": self.attempts, "hypotheses": m.ranked(top)}
+                "attempts": self.attempts, **({} if pruned is None else {"planar_pruned": list(pruned)}),
+                "hypotheses": m.ranked(top)}
 
 
 def _run(entry: Any, options: Any, log: ObservationLog) -> Any:

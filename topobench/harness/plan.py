@@ -18,7 +18,7 @@ import hashlib
 import json
 from typing import Any
 
-from ..competitions import Competition, Task, trial_seed
+from ..competitions import Competition, Task, knowledge_options, trial_seed
 from ..competitions.validate import resolve_entries, track_kind
 from ..plugins import BUILTIN
 from .catalog import Catalog, CatalogEntries, referee_registry
@@ -30,13 +30,20 @@ def _key(ident: dict[str, Any]) -> str:
 
 
 def validation_requests(comp: Competition) -> list[tuple[str, str, dict[str, Any]]]:
-    """The option dicts a plan will use, for the plugins' discovery to validate."""
+    """The option dicts a plan may use, for the plugins' discovery to validate: the
+    fixed entries' options, and with ``planar=true`` added where a suite is declared
+    planar (for every manager of a managers track: any might have the option)."""
     out: list[tuple[str, str, dict[str, Any]]] = []
     for track in comp.tracks:
+        planar = any(sp.planar for sp in track.suites)
         if track.name == "managers":
             out.append(("strategy", track.strategy, dict(track.strategy_options)))
+            if planar:
+                out.append(("manager", "*", {"planar": True}))
         else:
             out.append(("manager", track.manager, dict(track.manager_options)))
+            if planar and "planar" not in track.manager_options:
+                out.append(("manager", track.manager, {**track.manager_options, "planar": True}))
     return out
 
 
@@ -60,6 +67,12 @@ def plan(comp: Competition, cat: Catalog, tracks: list[str] | None = None,
         for e in chosen:
             cat.check_options(e.kind, e.name, {})
         for sp in track.suites:
+            # the options each manager runs with on this suite: planar=true added where it is declared planar
+            m_opts_of = {m: knowledge_options(fixed_opts if fixed_kind == "manager" else {}, sp,
+                                              cat.option_names("manager", m))
+                         for m in ([fixed_name] if fixed_kind == "manager" else [e.name for e in chosen])}
+            for m, opts in m_opts_of.items():
+                cat.check_options("manager", m, opts)
             suite = reg.get("suite", sp.suite).create()
             count = len(suite) if sp.worlds is None else min(sp.worlds, len(suite))
             for i in range(count):
@@ -68,10 +81,11 @@ def plan(comp: Competition, cat: Catalog, tracks: list[str] | None = None,
                     for e in chosen:
                         if e.kind == "strategy":
                             s_name, s_opts = e.name, {}
-                            m_name, m_opts = track.manager, fixed_opts
+                            m_name = track.manager
                         else:
                             s_name, s_opts = track.strategy, fixed_opts
-                            m_name, m_opts = e.name, {}
+                            m_name = e.name
+                        m_opts = m_opts_of[m_name]
                         plugins = cat.plugins_for(s_name, m_name)
                         ident = {
                             "competition": comp.name, "competition_version": comp.version, "track": track.name,
