@@ -267,6 +267,26 @@ def _not_identifiable() -> dict[str, int]:
     return {c: sum(not r[c]["identifiable"] for r in rows) for c in CLASSES}
 
 
+def _not_planar() -> dict[str, int]:
+    """Per shipped suite with any, how many of its worlds' rotation systems are not planar (from the manifest)."""
+    from topobench.suites import builtin_suite_names, load_builtin_suite
+
+    counts = {name: load_builtin_suite(name).planar.count(False) for name in builtin_suite_names()}
+    return {name: k for name, k in counts.items() if k}
+
+
+def _antiprisms_of_3_cross() -> bool:
+    """The non-planar worlds of hard-deg24 and ci-tiny are exactly their antiprisms with k = 3."""
+    from topobench.suites import RECIPES, load_builtin_suite
+
+    for name in ("hard-deg24", "ci-tiny"):
+        params = [dict(p) for p in RECIPES[name].params]
+        k3 = [i for i, p in enumerate(params) if p.get("family", "deg24") == "deg24" and p["k"] == 3]
+        if [i for i, flat in enumerate(load_builtin_suite(name).planar) if not flat] != k3:
+            return False
+    return True
+
+
 def _smallest_simple_maps() -> bool:
     """Every cycle looks like C3, every 3-regular world like K4, the 4x4 grid like a 12-vertex map."""
     from topobench.suites import load_builtin_suite
@@ -384,6 +404,8 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (readme, "33 shipped worlds are not identifiable under simple-graph hypotheses (all of hard-cycle, hard-prism "
                  "and hard-regular, the 4x4 world of hard-grid, ci-tiny's C5 and 3-prism), 42 under multigraph ones",
          lambda: _not_identifiable() == {"simple": 33, "multigraph": 42}),
+        (readme, "12 shipped worlds are not (9 of hard-regular; the 3-antiprisms of hard-deg24 and ci-tiny",
+         lambda: _not_planar() == {"hard-regular": 9, "hard-deg24": 2, "ci-tiny": 1} and _antiprisms_of_3_cross()),
         (readme, "so a 100-world suite does not drown a 6-world one",
          lambda: {100, 6} <= {s.worlds or len(load_builtin_suite(s.suite)) for c in shipped_names()
                               for tr in load_competition(c).tracks for s in tr.suites}),
