@@ -136,6 +136,32 @@ def test_table1_kind_agrees_with_plain_dst_and_hma_trials_on_the_same_walk(world
     assert res.cover_step == dst.cover_step == res.steps
 
 
+@pytest.mark.parametrize("world", ["paper-10-1.6:0", "k4-torus"])
+def test_planar_kind_agrees_with_plain_trials_with_and_without_the_option(world, tmp_path):
+    if world == "k4-torus":  # K4 with every vertex in increasing order: genus 1
+        from topobench.worlds.io import save_world
+        from topobench.worlds.world import build_world
+
+        world = str(tmp_path / "k4-torus.json")
+        save_world(build_world("k4-torus", [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]), world)
+    spec = _kind_spec(world, manager_options={"n": 100, "engine": "reference"})
+    res = kinds.planar(spec)
+    m = res.measures
+    for tag in ("plain", "planar"):  # BFT ignores the belief, so the plain trials walk the same walk
+        opts = {**spec.manager_options, "planar": tag == "planar"}
+        trial = run_trial(spec.model_copy(update={"manager_options": opts})).result
+        # an exhausted trial stops its walk and reports no top map (None); the kind's run counts it as False
+        assert m[f"{tag}_solved"] == trial.solved and m[f"{tag}_top_eq"] == bool(trial.top_equivalent)
+        assert m[f"{tag}_exhausted"] == (trial.status == "exhausted")
+        assert m[f"{tag}_rank1_of_solved"] == (None if trial.rank is None else trial.rank == 1)
+    assert (res.solved, res.rank, res.steps) == (m["planar_solved"], trial.rank, trial.steps)
+    assert m["pruned_per_step"] == m["pruned_total"] / res.steps > 0
+    if world.endswith("k4-torus.json"):  # not planar: the prior loses the truth the plain run keeps
+        assert m["plain_solved"] and not m["planar_solved"]
+    else:  # planar: the prior keeps the truth here, which HMA N = 100 alone drops
+        assert m["planar_solved"] and not m["plain_solved"]
+
+
 @pytest.mark.parametrize("world,strategy,opts", [("paper-10-1.2:3", "bft", {}), ("paper-20-1.2:1", "lbe", {"p": 0.99}),
                                                  ("paper-10-1.6:0", "lbe", {"p": 0.99})])
 def test_fig13_kind_finds_the_smallest_power_of_two_that_keeps_the_truth(world, strategy, opts):

@@ -22,6 +22,10 @@ The feature experiments (Fig. 17, Table IV, Fig. 14) run under every reading of
 the feature metric the paper leaves open (:data:`READINGS`: the dispersion norm
 of theta, and whether sigma is a standard deviation or a variance), a row each,
 so the report shows which reading the paper's numbers support.
+
+One experiment is not the paper's: ``planar`` measures the planarity prior
+(the managers' ``planar`` option) on the paper's planar suites, both runs on
+the same walk (:func:`.kinds.planar`).
 """
 
 from __future__ import annotations
@@ -208,6 +212,22 @@ def fig14(quick: bool) -> Grid:
         for rd in READINGS for r in range(walks)]
 
 
+#: the engine of the planar experiment: the reference one until the fast engine has the genus test; at
+#: N = 1000 on paper-50-1.2 a reference trial runs past the reproduction's per-trial time limit
+PLANAR_ENGINE = "reference"
+
+
+def planar(quick: bool) -> Grid:
+    """LBE p = 0.99 and BFT to edge coverage, HMA N = 100 (N = 1000 at 50 nodes), planar off and on."""
+    plan = [("paper-10-1.6", 2)] if quick else [("paper-10-1.6", 100), ("paper-10-2.0", 100), ("paper-30-1.2", 100),
+                                                 ("paper-30-1.4", 100), ("paper-30-1.6", 100), ("paper-50-1.2", 10)]
+    return [({"suite": suite, "strategy": label},
+             _spec(w, trial_seed(16_000, suite, i, r), strat, p,
+                   manager_options={"n": 1000 if suite == "paper-50-1.2" else 100, "engine": PLANAR_ENGINE}))
+            for suite, k in plan for strat, p, label in (("lbe", 0.99, "lbe p=0.99"), ("bft", None, "bft"))
+            for w, i, r in _worlds(suite, k)]
+
+
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
     Experiment("fig8", "Fig. 8 — fraction solved vs edge/node ratio (N = 100, to edge coverage)",
                "10 nodes: every strategy > 97% at ratio 1.2 and > 92% at 1.4; LBE retained the truth in 478 of 500 "
@@ -267,6 +287,18 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
     Experiment("fig14", "Fig. 14 — a 50-node graph (ratio 1.2, LBE p = 0.99)",
                "Solved with N = 1000, edge coverage at step 3918, in under an hour (MATLAB); with features "
                "(sigma = 4) N = 8 suffices.", ("run", "reading"), fig14),
+    Experiment("planar", "Planarity — HMA with and without the planar prior on the same walks (not in the paper)",
+               "Not the paper's: Savelli & Kuipers' planarity test on its tree.  Without it HMA N = 100 with LBE "
+               "solves 0.29 of paper-30-1.4 and 0.05 of paper-30-1.6; the goal set for the prior is at least 0.9 "
+               "and 0.8.", ("suite", "strategy"), planar, kind="topobench.reproduce.kinds:planar",
+               measures=("plain_solved", "planar_solved", "plain_top_eq", "planar_top_eq", "plain_rank1_of_solved",
+                         "planar_rank1_of_solved", "plain_exhausted", "planar_exhausted", "pruned_per_step",
+                         "plain_wall_s", "planar_wall_s"),
+               columns=("trials", "plain_solved", "planar_solved", "planar_solved_ci", "plain_top_eq",
+                        "planar_top_eq", "plain_rank1_of_solved", "planar_rank1_of_solved", "plain_exhausted",
+                        "planar_exhausted", "pruned_per_step", "plain_wall_s", "planar_wall_s", "median_cover"),
+               paper_values=((("paper-30-1.4", "lbe p=0.99"), "goal: planar solved >= 0.9 (0.29 without)"),
+                             (("paper-30-1.6", "lbe p=0.99"), "goal: planar solved >= 0.8 (0.05 without)"))),
 ]}
 
 

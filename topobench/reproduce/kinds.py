@@ -27,6 +27,10 @@ saw exactly the same observations.
   own sense of memory in Table I; counting tree nodes over all levels instead
   gives clearly lower normalised sizes than the paper's (BFT 1.07, BFET 1.30
   on 20 trials, against 1.22 and 1.67).
+* :func:`planar` — the planarity prior (issue 16): HMA with the spec's options
+  on the walk with ``planar`` false and true; per run the truth held, ranked
+  first, the top map predicting every observation, exhaustion and wall time,
+  and the candidates the prior pruned per step.
 """
 
 from __future__ import annotations
@@ -35,10 +39,14 @@ import statistics
 import time
 from dataclasses import dataclass
 
+from typing import Any
+
 from ..harness.lineage import TrueLineage
 from ..harness.trial import walk_alone
+from ..identify import top_equivalent
 from ..mapping.managers import ENGINES, DSTOptions, FullOptions, HMAOptions, policy_for, replay
 from ..protocols import ObservationLog, TrialResult, TrialSpec
+from ..scoring import true_rank
 
 #: Fig. 13's largest N: a trial whose truth is not held at this N counts as unsolved
 FIG13_N_MAX = 1 << 15
@@ -128,3 +136,34 @@ def table3(spec: TrialSpec) -> TrialResult:
                           "level": step})
     return TrialResult(status="ok", capped=True, steps=walk.steps, wall_s=time.perf_counter() - t0,
                        reason=f"the unpruned tree never held {FIRST} hypotheses in {walk.steps} steps")
+
+
+def planar(spec: TrialSpec) -> TrialResult:
+    """HMA (the spec's options) on one recorded walk without and with ``planar``:
+    measures prefixed ``plain_`` and ``planar_``; the result's own scores are the
+    planar run's."""
+    log, robot = walk_alone(spec)
+    world, at = robot.world, (robot.vertex, robot.ref)
+    measures: dict[str, Any] = {}
+    scores: dict[str, tuple[int | None, bool, int, float]] = {}
+    for tag in ("plain", "planar"):
+        opts = HMAOptions.model_validate({**spec.manager_options, "planar": tag == "planar"})
+        pruned: list[int] = []
+        t0 = time.perf_counter()
+        sizes, _, eng = replay(policy_for("hma", opts), opts.engine, log.observations, log.actions, pruned)
+        wall = time.perf_counter() - t0
+        ranked = eng.export() if len(eng) else []
+        rank = true_rank(world, ranked, at)
+        top_eq = top_equivalent(world, ranked, at)
+        scores[tag] = (rank, top_eq, max(sizes), wall)
+        measures.update({f"{tag}_solved": rank is not None, f"{tag}_top_eq": top_eq,
+                         f"{tag}_rank1_of_solved": None if rank is None else rank == 1,
+                         f"{tag}_exhausted": not ranked, f"{tag}_wall_s": wall})
+        if tag == "planar":
+            steps = max(len(log.actions), 1)
+            measures.update(pruned_per_step=sum(pruned) / steps, pruned_total=sum(pruned))
+    rank, top_eq, held, _ = scores["planar"]
+    return TrialResult(status="ok", solved=rank is not None, rank=rank, top_equivalent=top_eq,
+                       cover_step=robot.edge_cover_step, vertex_cover_step=robot.vertex_cover_step,
+                       steps=len(log.actions), max_hypotheses=held, wall_s=sum(s[3] for s in scores.values()),
+                       measures=measures)
