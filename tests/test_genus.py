@@ -9,12 +9,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from topobench.errors import OptionError, TopobenchError
+from topobench.errors import OptionError, TopobenchError, TreeTooLargeError
 from topobench.harness.lineage import TrueLineage, lineage_rank
 from topobench.mapping.genus import (encode, export_genus, genus, genus_of, join_keeps_planar, next_joined,
                                      rotation_genus, world_genus)
-from topobench.mapping.managers import DSTOptions, FullOptions, HMAOptions, TreeManager, make_manager
-from topobench.mapping.policy import Policy
+from topobench.mapping.managers import (NO_PLANAR, DSTOptions, FullOptions, HMAOptions, TreeManager, make_manager,
+                                        replay)
+from topobench.mapping.policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
 from topobench.mapping.reference import children, root
 from topobench.strategies.lbe import LBE
 from topobench.suites import builtin_suite_names, load_builtin_suite
@@ -314,3 +315,27 @@ def test_planar_counts_are_zero_without_the_option():
     mgr = run_manager(make_manager("hma", HMAOptions(n=20, engine="reference")), obs, acts)
     assert mgr.planar_pruned == [0] * len(obs)
     assert root(3, None, 0).genus_raised is False
+
+
+@pytest.mark.skipif("fast" in NO_PLANAR, reason="the fast engine has no genus test yet")
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(family=st.sampled_from(["delaunay", "grid", "prism", "deg24", "regular"]), seed=st.integers(0, 10_000),
+       steps=st.integers(1, 40), n=st.integers(1, 40), keep=st.sampled_from(["hma", "dst", "full"]),
+       multigraph=st.booleans())
+def test_reference_and_fast_engines_agree_with_planar(family, seed, steps, n, keep, multigraph):
+    """Armed when the fast engine gets the genus test (``NO_PLANAR`` loses ``"fast"``)."""
+    params = {"delaunay": {"n": 8, "ratio": 1.6}, "grid": {"rows": 2, "cols": 4}, "prism": {"k": 4},
+              "deg24": {"k": 3, "subdivide": 2}, "regular": {"n": 8, "d": 3}}[family]
+    _, obs, acts = random_log(generate(family, seed, **params), steps, seed)
+    pol = Policy(keep={"hma": KEEP_TOP_N, "dst": KEEP_DST, "full": KEEP_ALL}[keep], n=n, cap=20_000,
+                 multigraph=multigraph, planar=True)
+    runs = []
+    for engine in ("reference", "fast"):
+        pruned: list[int] = []
+        try:
+            sizes, cands, eng = replay(pol, engine, obs, acts, pruned)
+        except TreeTooLargeError:
+            runs.append(None)
+            continue
+        runs.append((sizes, cands, pruned, eng.export()))
+    assert runs[0] == runs[1]

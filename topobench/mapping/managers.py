@@ -42,11 +42,16 @@ ENGINES = {"fast": FastEngine, "reference": ReferenceEngine}
 NO_PLANAR = frozenset({"fast"})
 
 
-def engine_class(name: str, policy: Policy) -> Any:
-    """The engine ``name``, refusing a policy it cannot carry out (``planar`` on an
-    engine without the genus test) instead of silently ignoring part of it."""
-    if policy.planar and name in NO_PLANAR:
+def check_engine(name: str, planar: bool) -> None:
+    """Refuse a setting engine ``name`` cannot carry out (``planar`` without the genus
+    test) rather than let it silently ignore part of the policy."""
+    if planar and name in NO_PLANAR:
         raise OptionError(f"planar=true is not yet supported by the {name} engine; use engine=reference")
+
+
+def engine_class(name: str, policy: Policy) -> Any:
+    """The engine ``name``, checked against ``policy`` (:func:`check_engine`)."""
+    check_engine(name, policy.planar)
     return ENGINES[name]
 
 
@@ -62,7 +67,7 @@ class _Common(BaseModel):
     @model_validator(mode="after")
     def _engine_can(self) -> "_Common":
         # an OptionError (not a ValueError) passes through pydantic as the one-line message it is
-        engine_class(self.engine, Policy(planar=self.planar))
+        check_engine(self.engine, self.planar)
         return self
 
 
@@ -105,7 +110,7 @@ class TreeManager:
     """Online inference over the exploration tree with one selection policy."""
 
     def __init__(self, policy: Policy, engine: str = "fast", recover: bool = False) -> None:
-        engine_class(engine, policy)  # refuse what the engine cannot do before the first observation
+        check_engine(engine, policy.planar)  # refuse what the engine cannot do before the first observation
         self.policy = policy
         self.engine_name = engine
         self.recover = recover
