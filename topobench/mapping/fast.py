@@ -68,8 +68,8 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
 
 # ``ip``: the engine's integer state and the policy's integer settings, read and written by the kernels
 (IP_R, IP_D, IP_MULTI, IP_FEAT, IP_KEEP, IP_N, IP_DSTHELD, IP_CAP, IP_NORM, IP_H, IP_CUR, IP_NFREE,
- IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED) = range(20)
-IP_SIZE = 20
+ IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED) = range(22)
+IP_SIZE = 22
 FP_W1, FP_W2, FP_OMEGA, FP_GAMMA, FP_C = range(5)  #: ``fp``: the policy's real settings
 # what a kernel call returns
 DONE, ROOM, OVER_CAP, WIDEN, COMPACT = 0, 1, 2, 3, 4
@@ -112,6 +112,45 @@ def _mark(pool, c, v, rs):
             pending = True
     m = pool[c, CHUNK * rs]
     pool[c, CHUNK * rs] = (m | bit) if pending else (m & ~bit)
+
+
+@njit(cache=True)
+def _next_joined(pool, ctab, h, rs, u, q):
+    """:func:`~.genus.next_joined` on row ``h``'s chunks."""
+    c, o = _rec(ctab, h, u, rs)
+    du = pool[c, o]
+    for k in range(1, du + 1):
+        t = (q + k) % du
+        if pool[c, o + 1 + t] >= 0:
+            return t
+    return -1
+
+
+@njit(cache=True)
+def _keeps_planar(pool, ctab, h, rs, v, p, w, s):
+    """:func:`~.genus.join_keeps_planar` on row ``h``'s chunks: whether joining
+    pending ``(v, p)`` to pending ``(w, s)`` keeps the known part at genus 0
+    (both corners on the one face it traces; O(face length x degree)).  The
+    same steps as the reference engine's test, on this engine's layout; the
+    engines' ranked sets are compared under ``planar`` in the tests."""
+    b = _next_joined(pool, ctab, h, rs, v, p)
+    if b < 0:
+        return True
+    e_ = _next_joined(pool, ctab, h, rs, w, s)
+    if e_ < 0:
+        return True
+    if v == w and b == e_:
+        return True
+    u, q = v, b
+    while True:
+        c, o = _rec(ctab, h, u, rs)
+        e = pool[c, o + 1 + q]
+        u = e // STRIDE
+        q = _next_joined(pool, ctab, h, rs, u, e % STRIDE)
+        if u == w and q == e_:
+            return True
+        if u == v and q == b:
+            return False
 
 
 @njit(cache=True, inline="always")
@@ -248,6 +287,8 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
     H = ip[IP_H]
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, norm = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_NORM]
+    planar = ip[IP_PLANAR] != 0
+    pruned = 0
     rs = pool.shape[1] // CHUNK
     vmax = ctab.shape[1] * CHUNK
     newlam = np.empty(1 if use_feat else 0)  # (no allocation worth the name without features)
@@ -286,7 +327,16 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
                     continue
                 if not multigraph and (w == v or _is_neighbour(pool, ctab, row, v, dv, w, rs)):
                     continue
-                c = _pend(pool, ctab, row, w, d, rs) - (1 if w == v else 0)
+                if planar:
+                    c = 0
+                    for s in range(d):
+                        if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
+                            if _keeps_planar(pool, ctab, row, rs, v, p, w, s):
+                                c += 1
+                            else:
+                                pruned += 1
+                else:
+                    c = _pend(pool, ctab, row, w, d, rs) - (1 if w == v else 0)
                 if c <= 0:
                     continue
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
@@ -310,6 +360,10 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
                         cu, ou = _rec(ctab, row, u, rs)
                         if pool[cu, ou] == d:
                             c -= _pend(pool, ctab, row, u, d, rs)
+            if planar and c > 0:  # each join tested: the block keeps those that stay planar
+                ok = _planar_joins(pool, ctab, row, rs, v, p, dv, d, x, multigraph)
+                pruned += c - ok
+                c = ok
             if c > 0:
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = -1; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2; b_theta[nb] = 1.0
@@ -332,7 +386,26 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
             else:
                 wt = wt / b_theta[b]
         b_weight[b] = wt
+    ip[IP_PRUNED] = pruned
     return nb
+
+
+@njit(cache=True)
+def _planar_joins(pool, ctab, h, rs, v, p, dv, d, x, multigraph):
+    """How many of row ``h``'s joins of ``(v, p)`` to a pending port of degree ``d``
+    keep the known part planar (the candidates pass 3 enumerates, in its order)."""
+    ok = 0
+    for w in range(x):
+        cw, ow = _rec(ctab, h, w, rs)
+        if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
+            continue
+        if not multigraph and (w == v or _is_neighbour(pool, ctab, h, v, dv, w, rs)):
+            continue
+        for s in range(d):
+            if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
+                if _keeps_planar(pool, ctab, h, rs, v, p, w, s):
+                    ok += 1
+    return ok
 
 
 @njit(cache=True)
@@ -487,7 +560,7 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
     the per-child work is written out in the loops or inlined.
     """
     r, d = ip[IP_R], ip[IP_D]
-    multigraph, use_feat = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0
+    multigraph, use_feat, planar = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_PLANAR] != 0
     cur = ip[IP_CUR]
     slot = slots[cur]
     new_slot = slots[1 - cur]
@@ -547,6 +620,8 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
                     break
                 if kind == JOIN:
                     if pool[cw, ow + 1 + s] != PENDING or (w == v and s == p):
+                        continue
+                    if planar and not _keeps_planar(pool, ctab, src, rs, v, p, w, s):
                         continue
                 else:
                     s = b_s[b]
@@ -668,7 +743,7 @@ def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
             for h in range(1, H):
                 held_smallest = min(held_smallest, hdr[slot[h], H_NV])
         nb = _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp)
-        n_cand = 0
+        n_cand = ip[IP_PRUNED]  # joins dropped for the genus count as candidates, as theta's do
         for b in range(nb):
             n_cand += bi[4, b]
         take = scr[7]
@@ -705,10 +780,10 @@ def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
 
 @njit(cache=True)
 def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, feats, ip, fp,
-            actions, degrees, sizes, cands):
+            actions, degrees, sizes, cands, pruned):
     """Steps ``ip[IP_STEP]`` onwards of a whole log in one call: observation
     ``t + 1`` is ``degrees[t + 1]``, ``feats[t + 1]`` after action
-    ``actions[t]``.  Fills ``sizes[t + 1]`` and ``cands[t + 1]``; returns as
+    ``actions[t]``.  Fills ``sizes[t + 1]``, ``cands[t + 1]`` and ``pruned[t + 1]``; returns as
     :func:`_step` does whenever Python must act (``DONE`` at the end of the log
     or when the set has died out)."""
     while ip[IP_STEP] < actions.shape[0]:
@@ -722,6 +797,7 @@ def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, b
         if ip[IP_STEP] > t:
             sizes[t + 1] = ip[IP_H]
             cands[t + 1] = ip[IP_NCAND]
+            pruned[t + 1] = ip[IP_PRUNED]
         if status != DONE:
             return status
     return DONE
@@ -893,7 +969,7 @@ class FastEngine:
         p = policy
         ip = st.ip
         ip[IP_MULTI], ip[IP_FEAT], ip[IP_KEEP], ip[IP_N] = p.multigraph, bool(m), p.keep, p.n
-        ip[IP_DSTHELD], ip[IP_CAP], ip[IP_NORM] = p.dst_smallest == "held", p.cap, p.norm
+        ip[IP_DSTHELD], ip[IP_CAP], ip[IP_NORM], ip[IP_PLANAR] = p.dst_smallest == "held", p.cap, p.norm, p.planar
         ip[IP_H], ip[IP_NFREE], ip[IP_WIDEST] = 1, st.chunks - 1, 1
         st.cm[1, : st.chunks - 1] = np.arange(st.chunks - 1, 0, -1)  # chunk 0 is the root's
         self._ip = ip
@@ -914,6 +990,11 @@ class FastEngine:
     @property
     def slot(self) -> np.ndarray:
         return self.store.slot
+
+    @property
+    def planar_pruned(self) -> int:
+        """Join candidates the last step dropped for raising the genus (``planar``)."""
+        return int(self._ip[IP_PRUNED])
 
     def _room(self, status: int, degree: int = 0) -> None:
         """Make what the kernel asked for (``status``) and refresh its arguments.
@@ -1005,12 +1086,13 @@ class FastEngine:
         return int(ip[IP_NCAND])
 
     def replay(self, actions: list[int], degrees: list[int], features: np.ndarray | None
-               ) -> tuple[list[int], list[int]]:
+               ) -> tuple[list[int], list[int], list[int]]:
         """Every step of a log in one compiled call (more only when the store
         must grow): observation ``t + 1`` is ``degrees[t + 1]`` (and
         ``features[t + 1]``) after ``actions[t]``; ``degrees[0]`` was the
-        engine's first.  Returns (level sizes, candidate counts) as
-        :func:`~topobench.mapping.managers.replay` does, zeros after a die-out."""
+        engine's first.  Returns (level sizes, candidate counts, joins dropped
+        for the genus) as :func:`~topobench.mapping.managers.replay` does,
+        zeros after a die-out."""
         for d in degrees:
             self._check_degree(int(d))
         T = len(actions)
@@ -1022,10 +1104,11 @@ class FastEngine:
             feats = np.ascontiguousarray(features, dtype=float).reshape(T + 1, self.store.m)
         sizes = np.zeros(T + 1, np.int64)
         cands = np.zeros(T + 1, np.int64)
+        pruned = np.zeros(T + 1, np.int64)
         sizes[0] = cands[0] = 1
         self._ip[IP_STEP] = 0
-        self._run(_replay, feats, self._ip, self._fp, acts, degs, sizes, cands, degree=int(degs.max()))
-        return sizes.tolist(), cands.tolist()
+        self._run(_replay, feats, self._ip, self._fp, acts, degs, sizes, cands, pruned, degree=int(degs.max()))
+        return sizes.tolist(), cands.tolist(), pruned.tolist()
 
     def __len__(self) -> int:
         return int(self._ip[IP_H])
