@@ -249,5 +249,5 @@ def test_the_one_call_replay_equals_the_step_loop(seed, n, steps, sigma, keep):
         sizes.append(len(loop))
     one = FastEngine(pol, obs[0].degree, feats(obs[0]))
     features = None if sigma is None else np.asarray([o.features for o in obs])
-    assert one.replay(acts, [o.degree for o in obs], features) == (sizes, cands)
+    assert one.replay(acts, [o.degree for o in obs], features) == (sizes, cands, [0] * len(obs))
     assert one.export() == loop.export()

@@ -232,7 +232,8 @@ NOTES: dict[str, str] = {
              "walk.  Under the other readings none of the 30 walks keeps the truth: their sets die out a median "
              "10-64 steps in (trace/std: 190).",
     "planar": "Each trial records one walk (LBE p = 0.99 or BFT, to edge coverage) and replays it through HMA "
-              "twice, planar=false then planar=true (the reference engine), so both runs saw the same "
+              "twice, planar=false then planar=true (the fast engine; the reference one gives the same sets), so "
+              "both runs saw the same "
               "observations.  solved: the truth held at the end; top_eq: the top map predicts every observation; "
               "rank1_of_solved: the truth ranked first, over the trials that held it; exhausted: the set died out; "
               "pruned_per_step: candidates the prior dropped, per step of the walk; wall_s: seconds per run.",
