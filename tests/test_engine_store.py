@@ -251,3 +251,28 @@ def test_the_one_call_replay_equals_the_step_loop(seed, n, steps, sigma, keep):
     features = None if sigma is None else np.asarray([o.features for o in obs])
     assert one.replay(acts, [o.degree for o in obs], features) == (sizes, cands, [0] * len(obs))
     assert one.export() == loop.export()
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([1, 2, 8]), steps=st.integers(1, 120),
+       recover=st.booleans(), planar=st.booleans())
+def test_a_manager_run_on_a_whole_log_equals_the_online_run(seed, n, steps, recover, planar):
+    """``TreeManager.run_log`` (``infer``: one compiled call per attempt) gives what
+    ``start``/``update`` give: sizes, candidates, planar counts, status, the
+    step it died at, recoveries, the most held and the ranked set."""
+    from topobench.mapping.managers import TreeManager
+
+    world = generate("delaunay", seed, n=9, ratio=1.4)
+    _, obs, acts = random_log(world, steps, seed)
+    pol = Policy(n=n, planar=planar)
+    online = TreeManager(pol, recover=recover)
+    online.start(obs[0])
+    for a, o in zip(acts, obs[1:]):
+        online.update(a, o)
+    offline = TreeManager(pol, recover=recover)
+    offline.run_log(obs, acts)
+    for field in ("level_sizes", "candidate_sizes", "planar_pruned", "status", "exhausted_step", "recoveries",
+                  "max_held", "policy"):
+        assert getattr(offline, field) == getattr(online, field), field
+    assert offline.ranked() == online.ranked()
+    assert offline.peak_bytes >= online.peak_bytes > 0

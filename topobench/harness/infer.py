@@ -76,7 +76,14 @@ class InferResult:
 
 
 def _run(entry: Any, options: Any, log: ObservationLog) -> Any:
+    """The manager over the whole log: a built-in one in one go (``TreeManager.run_log``), any other
+    observation by observation."""
+    from ..mapping.managers import TreeManager
+
     mgr = entry.create(options)
+    if isinstance(mgr, TreeManager):
+        mgr.run_log(log.observations, log.actions)
+        return mgr
     mgr.start(log.observations[0])
     for a, o in zip(log.actions, log.observations[1:]):
         mgr.update(a, o)

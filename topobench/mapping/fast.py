@@ -975,6 +975,8 @@ class FastEngine:
         self._ip = ip
         self._fp = np.array([p.w1, p.w2, p.omega, p.gamma, p.c])
         self._args: tuple[np.ndarray, ...] = ()
+        #: the largest the store has been (it changes size only when it is replaced)
+        self.peak_nbytes = st.nbytes()
         self._room(0)
 
     @staticmethod
@@ -1039,6 +1041,7 @@ class FastEngine:
         ip = self._ip
         held = self.slot.copy()
         self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
+        self.peak_nbytes = max(self.peak_nbytes, self.store.nbytes())
         self.store.ip = ip
         st = self.store
         if compact:

@@ -158,6 +158,55 @@ class TreeManager:
             self.level_sizes.append(0)
         self.wall_s += time.perf_counter() - t0
 
+    # -- offline: a whole log at once -----------------------------------
+    def run_log(self, observations: list[Observation], actions: list[int]) -> None:
+        """What :meth:`start` and :meth:`update` for each observation give (level
+        sizes, candidate counts, status, recoveries, the ranked set), with the
+        fast engine's whole-log replay: one compiled call per attempt instead of
+        one per observation (``topobench infer``).  A recovery is the same as
+        online — online, a die-out at step ``t`` re-runs the log so far with the
+        first doubled N whose set survives step ``t`` and carries on with it,
+        which is that N's run of the whole log.  ``peak_bytes`` is the largest
+        the engine's store was, at any moment (online it is sampled after each
+        step).  The reference engine runs step by step as online."""
+        if self.engine_name != "fast":
+            self.start(observations[0])
+            for a, o in zip(actions, observations[1:]):
+                self.update(a, o)
+            return
+        t0 = time.perf_counter()
+        self.observations, self.actions = list(observations), [int(a) for a in actions]
+
+        def attempt(pol: Policy) -> tuple[list[int], list[int], list[int], Any]:
+            pruned: list[int] = []
+            sizes, cands, eng = replay(pol, self.engine_name, self.observations, self.actions, pruned)
+            self.peak_bytes = max(self.peak_bytes, eng.peak_nbytes)
+            return sizes, cands, pruned, eng
+
+        def death(sizes: list[int]) -> int | None:
+            return next((t for t, k in enumerate(sizes) if k == 0), None)
+
+        run = attempt(self.policy)
+        held = max(run[0])  # online: the most held at any step, by whichever run was current
+        while (t := death(run[0])) is not None and self.recover and self.policy.keep == KEEP_TOP_N:
+            n, better = self.policy.n, None
+            while n < MAX_RECOVER_N and better is None:
+                n *= 2
+                again = attempt(replace(self.policy, n=n))
+                if again[0][t] > 0:
+                    better = again
+            if better is None:
+                break
+            self.policy, run = replace(self.policy, n=n), better
+            self.recoveries.append((t, n))
+            held = max(held, max(run[0]))
+        self.level_sizes, self.candidate_sizes, self.planar_pruned, self._engine = run
+        self.max_held = held
+        t = death(self.level_sizes)
+        if t is not None:
+            self.status, self.exhausted_step = "exhausted", t
+        self.wall_s += time.perf_counter() - t0
+
     @property
     def held(self) -> int:
         return 0 if self._engine is None else len(self._engine)
