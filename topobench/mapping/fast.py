@@ -322,19 +322,11 @@ def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_p
             continue
         if use_feat:
             for w in range(x):
-                cw, ow = _rec(ctab, row, w, rs)
-                if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
-                    continue
-                if not multigraph and (w == v or _is_neighbour(pool, ctab, row, v, dv, w, rs)):
+                if not _join_target(pool, ctab, row, rs, v, dv, w, d, multigraph):
                     continue
                 if planar:
-                    c = 0
-                    for s in range(d):
-                        if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
-                            if _keeps_planar(pool, ctab, row, rs, v, p, w, s):
-                                c += 1
-                            else:
-                                pruned += 1
+                    c = _planar_ports(pool, ctab, row, rs, v, p, w, d)
+                    pruned += _pend(pool, ctab, row, w, d, rs) - (1 if w == v else 0) - c
                 else:
                     c = _pend(pool, ctab, row, w, d, rs) - (1 if w == v else 0)
                 if c <= 0:
@@ -396,15 +388,31 @@ def _planar_joins(pool, ctab, h, rs, v, p, dv, d, x, multigraph):
     keep the known part planar (the candidates pass 3 enumerates, in its order)."""
     ok = 0
     for w in range(x):
-        cw, ow = _rec(ctab, h, w, rs)
-        if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
-            continue
-        if not multigraph and (w == v or _is_neighbour(pool, ctab, h, v, dv, w, rs)):
-            continue
-        for s in range(d):
-            if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
-                if _keeps_planar(pool, ctab, h, rs, v, p, w, s):
-                    ok += 1
+        if _join_target(pool, ctab, h, rs, v, dv, w, d, multigraph):
+            ok += _planar_ports(pool, ctab, h, rs, v, p, w, d)
+    return ok
+
+
+@njit(cache=True, inline="always")
+def _join_target(pool, ctab, h, rs, v, dv, w, d, multigraph):
+    """Whether vertex ``w`` of row ``h`` may take a join from the robot's vertex ``v``
+    (degree ``dv``): it has a pending port, degree ``d``, and (without multigraphs) is
+    neither ``v`` nor one of its neighbours."""
+    cw, ow = _rec(ctab, h, w, rs)
+    if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
+        return False
+    return multigraph or not (w == v or _is_neighbour(pool, ctab, h, v, dv, w, rs))
+
+
+@njit(cache=True, inline="always")
+def _planar_ports(pool, ctab, h, rs, v, p, w, d):
+    """How many of ``w``'s pending ports (``(v, p)`` itself excluded) ``(v, p)`` can join keeping genus 0."""
+    cw, ow = _rec(ctab, h, w, rs)
+    ok = 0
+    for s in range(d):
+        if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
+            if _keeps_planar(pool, ctab, h, rs, v, p, w, s):
+                ok += 1
     return ok
 
 
