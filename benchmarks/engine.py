@@ -22,6 +22,18 @@ Prints:
 6. with ``--reference``: the reference engine on 1.'s log, for the ratio to it.
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000]``.
+
+Measured on the 2 shared cores of the development machine (load 2-4 from
+other work), 2026-12-14, after ports moved into shared copy-on-write chunks
+and the step loop into one compiled call:
+
+1. N = 1000: 1.647 s -> 0.241 s, 6.8x (goal 8x; 5.8x before the chunks);
+2. N = 100 000: 44.0 s CPU, 67 MB (goals 15 s, 150 MB; the issue's 0.2.0
+   figure 116 s, 308 MB);
+3. 830 bytes per held hypothesis at the peak at N = 1000, 1 041 at N = 10 000
+   (baseline 2 822 and 3 108);
+4. floor 27.7 us -> 2.9-3.2 us (goal 3 us);
+5. features 3.6x at N = 100, 2.3x at N = 1000 (goal 3x).
 """
 
 from __future__ import annotations
