@@ -301,6 +301,9 @@ def compete(
     all_installed: bool = typer.Option(False, "--all-installed", help="every installed entry of each track's kind, "
                                        "not only those the competition names (the local loop of a plugin author)"),
     sandbox: str = typer.Option("auto", "--sandbox", envvar="TOPOBENCH_SANDBOX", help="how contestants are confined: auto, bwrap or process"),
+    batch: Optional[int] = typer.Option(None, "--batch", min=1, help="at most this many trials of one entry run in "
+                                        "one contestant process, one after another (default 16 locally, 8 on Dask; "
+                                        "1: a fresh process for every trial)"),
     as_json: bool = typer.Option(False, "--json", help="print the leaderboard as JSON"),
 ) -> None:
     """Run a competition: refereed, sandboxed trials, resumable results, leaderboard files."""
@@ -316,7 +319,7 @@ def compete(
 
     plan = RecordPlan.parse(record, record_only, record_top) if record is not None else None
     outcome = run_compete(comp, reg, res_path, out_dir, log, executor, workers, scheduler, force, track or None,
-                          entry or None, record=plan, all_installed=all_installed, sandbox=sandbox)
+                          entry or None, record=plan, all_installed=all_installed, sandbox=sandbox, batch=batch)
     if as_json:
         _emit_json(outcome.board)
     else:

@@ -23,9 +23,22 @@ truth exists in its address space.  Two modes:
     ``SCM_RIGHTS``) on which the child speaks :mod:`topobench.wire` with the
     referee; the zygote reports the child's exit status when it ends.
 
-The child caps its address space (``RLIMIT_AS``: its size at start plus the
-trial's memory budget) so a memory hog meets ``MemoryError`` — status ``oom``;
-the sandbox's budget over all the contestant's processes is the real bound.
+A child runs a *batch* of trials of one entry, one after another: after the
+first, each ``NEXT`` frame drops the last trial's strategy and manager and
+builds fresh ones from the same options (the strategy is then reset with the
+trial's seed, as always).  What the trials of a batch share is the process —
+module globals, class attributes, caches, threads a plugin started — and
+nothing else; the referee kills every other process of the sandbox between
+them.  A child retires (answers ``q`` and exits, and the referee forks a fresh
+one) when it cannot give the next trial what a fresh child would: when it
+holds more than :data:`RETIRE_GROWTH_MB` more memory than it did when it was
+forked, or when its peak resident memory cannot be reset here.
+
+The child caps its address space (``RLIMIT_AS``: its size at the trial's start
+plus the trial's memory budget) so a memory hog meets ``MemoryError`` — status
+``oom``; the sandbox's budget over all the contestant's processes is the real
+bound.  Each trial reports its own peak resident memory: ``VmHWM``, reset
+before every trial by writing ``5`` to ``/proc/self/clear_refs`` (Linux).
 Everything the child reports is a claim: the referee validates it.
 """
 
@@ -36,6 +49,7 @@ import json
 import numbers
 import os
 import resource
+import select
 import socket
 import sys
 import time
@@ -45,6 +59,10 @@ from typing import Any
 from . import wire
 
 MAX_REQUEST = 64 * 2**20
+#: a child whose resident memory or address space grew by more than this since it was forked
+#: retires before its next trial, so what earlier trials of a batch left behind (allocator
+#: arenas, caches) never takes more than this from a later trial's memory budget
+RETIRE_GROWTH_MB = 64
 UNKNOWN_OPTION = {"__no_such_option__": 1}  #: ``topobench check``'s probe of an options model
 
 
@@ -127,7 +145,8 @@ def zygote(plugins: list[str], ctl: socket.socket) -> None:
     reg = _registry(plugins)
     gc.collect()
     gc.freeze()  # the children's collector then never writes to (and copies) the zygote's pages
-    wire.send_blob(ctl, {"plugins": reg.plugins, "failures": [list(f) for f in reg.failures]})
+    wire.send_blob(ctl, {"plugins": reg.plugins, "failures": [list(f) for f in reg.failures],
+                         "pings": hasattr(os, "pidfd_open")})
     while True:
         try:
             msg, fds, _flags, _addr = socket.recv_fds(ctl, wire.MAX_FRAME, 1)
@@ -155,7 +174,7 @@ def zygote(plugins: list[str], ctl: socket.socket) -> None:
                 sys.stderr.flush()
                 os._exit(code)
         os.close(fds[0])
-        _, status = os.waitpid(pid, 0)
+        status = _await_child(ctl, pid)
         while True:  # orphans of the trial: reap them too
             try:
                 if os.waitpid(-1, os.WNOHANG)[0] == 0:
@@ -163,6 +182,26 @@ def zygote(plugins: list[str], ctl: socket.socket) -> None:
             except ChildProcessError:
                 break
         ctl.sendall(b"X" + str(os.waitstatus_to_exitcode(status)).encode())
+
+
+def _await_child(ctl: socket.socket, pid: int) -> int:
+    """Wait for the trial child to exit, answering the referee's pings (``?`` with ``!``)
+    meanwhile: between two trials of a batch an answer proves that this zygote outlived
+    the last one — a process with a SIGKILL pending (sent by a trial's ``killpg``) runs
+    no more code, though its exit may take a while."""
+    try:
+        pidfd = os.pidfd_open(pid)
+    except OSError:
+        return os.waitpid(pid, 0)[1]
+    try:
+        while True:
+            ready, _, _ = select.select([ctl, pidfd], [], [])
+            if pidfd in ready:
+                return os.waitpid(pid, 0)[1]
+            if ctl.recv(64) == wire.PING:
+                ctl.sendall(wire.PONG)
+    finally:
+        os.close(pidfd)
 
 
 class _Clock:
@@ -181,8 +220,73 @@ class _Clock:
         return [self.n, self.total, self.max]
 
 
+def _status_bytes(field: str) -> int | None:
+    """A ``kB`` field of ``/proc/self/status`` (``VmHWM``, ``VmRSS``, ``VmSize``) in bytes, or None."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def peak_rss() -> int:
+    """This process's peak resident memory since it was forked or last reset (``VmHWM``;
+    ``ru_maxrss`` where there is no ``/proc``)."""
+    hwm = _status_bytes("VmHWM")
+    return hwm if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def reset_peak_rss() -> bool:
+    """Start the peak over at the current resident memory (``5`` to ``/proc/self/clear_refs``
+    resets ``VmHWM``, and nothing else); whether that worked — then each trial of a
+    batch measures its own peak."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return False
+    hwm, rss = _status_bytes("VmHWM"), _status_bytes("VmRSS")
+    return hwm is not None and rss is not None and hwm <= rss + 2**20
+
+
+class _Footprint:
+    """The child's memory when it was forked, and the limits that give each trial of a
+    batch the budget a fresh child would have (within :data:`RETIRE_GROWTH_MB`)."""
+
+    def __init__(self, budget_mb: int) -> None:
+        from .harness.isolation import _vm_size  # the same cap as a trusted trial process
+
+        self.vm_size = _vm_size
+        self.budget = budget_mb * 2**20
+        self.slack = RETIRE_GROWTH_MB * 2**20
+        self.vm0 = _vm_size()
+        self.rss0 = _status_bytes("VmRSS") or 0
+        self.hard = self.vm0 + self.budget + self.slack
+        self._cap(self.vm0)
+        self.resets = reset_peak_rss()
+
+    def _cap(self, vm: int) -> None:
+        limit = min(vm + self.budget, self.hard)
+        try:
+            resource.setrlimit(resource.RLIMIT_AS, (limit, self.hard))
+        except (ValueError, OSError):
+            pass
+
+    def renew(self) -> bool:
+        """Before another trial (the last one's objects collected): cap the address space
+        afresh and reset the peak, or False when this child should retire instead."""
+        vm, rss = self.vm_size(), _status_bytes("VmRSS")
+        if not self.resets or rss is None or vm - self.vm0 > self.slack or rss - self.rss0 > self.slack:
+            return False
+        self._cap(vm)
+        return reset_peak_rss()
+
+
 def _stats(manager: Any, clocks: dict[str, _Clock] | None = None) -> dict[str, Any]:
-    out: dict[str, Any] = {"peak_rss": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}
+    out: dict[str, Any] = {"peak_rss": peak_rss()}
     for name, clock in (clocks or {}).items():
         out[name] = clock.doc()
     for name, cast in (("max_held", int), ("peak_bytes", int), ("wall_s", float)):
@@ -201,17 +305,33 @@ class _Session:
         from .protocols import HALT, Observation, Strategy
 
         self.sock, self.request, self.reg = sock, request, reg
-        self.HALT, self.Observation, self.Belief = HALT, Observation, Belief
+        self.HALT, self.Observation, self.Belief, self.Strategy = HALT, Observation, Belief, Strategy
         self.s_entry = reg.get("strategy", request["strategy"])
         self.m_entry = reg.get("manager", request["manager"])
         self.s_opts = self.s_entry.make_options(request["strategy_options"])
         self.m_opts = self.m_entry.make_options(request["manager_options"])
+        self.build()
+
+    def build(self) -> None:
+        """A trial's own strategy and manager, and clocks."""
         self.strategy = self.s_entry.create(self.s_opts)
-        if not isinstance(self.strategy, Strategy):
-            raise TypeError(f"strategy {request['strategy']!r}: {type(self.strategy).__name__} does not implement "
-                            "reset(seed) and act(observation, belief)")
+        if not isinstance(self.strategy, self.Strategy):
+            raise TypeError(f"strategy {self.request['strategy']!r}: {type(self.strategy).__name__} does not "
+                            "implement reset(seed) and act(observation, belief)")
         self.clocks = {"act": _Clock(), "update": _Clock()}
         self.new_manager()
+
+    def next(self, footprint: _Footprint) -> bool:
+        """The next trial of the batch: the last one's objects dropped and collected, then
+        fresh ones built, or False (and nothing built) when the child should retire."""
+        import gc
+
+        self.strategy = self.manager = self.belief = None
+        gc.collect()
+        if not footprint.renew():
+            return False
+        self.build()
+        return True
 
     def new_manager(self) -> None:
         from .protocols import HypothesisManager
@@ -231,6 +351,8 @@ class _Session:
             self.final(False)
 
     def final(self, with_ranked: bool) -> None:
+        sys.stdout.flush()  # the trial's output is all in the file before the referee reads its tail
+        sys.stderr.flush()
         doc: dict[str, Any] = {"stats": _stats(self.manager, self.clocks)}
         if with_ranked:
             try:
@@ -266,7 +388,7 @@ class _Session:
             sock.sendall(wire.BAD + repr(raw)[:200].encode("utf-8", "replace"))
             self.final(False)
 
-    def serve(self) -> None:
+    def serve(self, footprint: _Footprint) -> None:
         sock = self.sock
         who_m = f"manager {self.request['manager']!r}"
         spinner = wire.Spinner(sock, float(self.request.get("spin_s", 0.0)))
@@ -327,18 +449,22 @@ class _Session:
                 except BaseException as exc:  # noqa: BLE001
                     sock.sendall(wire.FAILED)
                     self.fail(who_m, exc, final=False)
+            elif tag == wire.NEXT:
+                try:
+                    if not self.next(footprint):
+                        sock.sendall(wire.RETIRED)
+                        return
+                    sock.sendall(wire.DONE)
+                except BaseException as exc:  # noqa: BLE001
+                    sock.sendall(wire.FAILED)
+                    self.fail("building the strategy and manager", exc, final=False)
 
 
 def child(sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
-    """Build the trial's strategy and manager, say hello (``K``, or ``e`` and why
-    not), then serve the referee's frames until it closes the socket."""
-    from .harness.isolation import _vm_size  # the same cap as a trusted trial process
-
-    limit = _vm_size() + int(request["memory_mb"]) * 2**20
-    try:
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    except (ValueError, OSError):
-        pass
+    """Build the first trial's strategy and manager, say hello (``K``, or ``e`` and
+    why not), then serve the referee's frames — the batch's trials, each after a
+    ``NEXT`` — until it closes the socket or the child retires."""
+    footprint = _Footprint(int(request["memory_mb"]))
     try:
         session = _Session(sock, request, reg)
     except BaseException as exc:  # noqa: BLE001
@@ -346,7 +472,7 @@ def child(sock: socket.socket, request: dict[str, Any], reg: Any) -> None:
         wire.send_blob(sock, _failure("building the strategy and manager", exc))
         return
     sock.sendall(wire.DONE)
-    session.serve()
+    session.serve(footprint)
 
 
 def main(argv: list[str] | None = None) -> None:

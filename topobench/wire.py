@@ -16,7 +16,9 @@ Referee to contestant:
 
 ``R`` RESET(seed) | ``S`` START(mode, observation) | ``U`` UPDATE(mode, action,
 observation) | ``P`` snapshot request | ``A`` AGAIN (a fresh manager, the same
-strategy object: ``topobench check``'s second-reset test)
+strategy object: ``topobench check``'s second-reset test) | ``N`` NEXT (the
+trial is over; build a fresh strategy and manager for the next trial of the
+batch, answered ``K`` or ``q``)
 
 ``mode`` says what the contestant does after the manager has taken the
 observation: :data:`ACT` (ask the strategy for the next action),
@@ -27,8 +29,13 @@ Contestant to referee:
 
 ``K`` done | ``a`` action | ``h`` HALT | ``b`` a value that is not an int (its
 ``repr``) | ``x`` the manager's set is exhausted | ``e`` a failure (a blob
-follows: who, status, reason) | ``+``/``=`` blob chunks (``=`` is the last).
+follows: who, status, reason) | ``+``/``=`` blob chunks (``=`` is the last) |
+``q`` retired (the answer to NEXT of a child that takes no more trials; it exits).
 After every reply that ends the walk the contestant sends the final blob.
+
+A zygote's control socket (not a trial's) carries ``F`` (fork a child for this
+request, its socket attached), ``X`` (the child exited, with its status) and,
+while a child runs, ``?`` and its answer ``!`` (:data:`PING`, :data:`PONG`).
 """
 
 from __future__ import annotations
@@ -41,9 +48,10 @@ import struct
 import time
 from typing import Any
 
-RESET, START, UPDATE, SNAP, AGAIN = b"R", b"S", b"U", b"P", b"A"
-DONE, ACTION, HALTED, BAD, EXHAUSTED, FAILED, MORE, LAST = b"K", b"a", b"h", b"b", b"x", b"e", b"+", b"="
+RESET, START, UPDATE, SNAP, AGAIN, NEXT = b"R", b"S", b"U", b"P", b"A", b"N"
+DONE, ACTION, HALTED, BAD, EXHAUSTED, FAILED, MORE, LAST, RETIRED = b"K", b"a", b"h", b"b", b"x", b"e", b"+", b"=", b"q"
 ACT, FINISH, FINISH_BARE = 0, 1, 2
+PING, PONG = b"?", b"!"  #: on a zygote's control socket: are you alive (your child still running)?
 
 CHUNK = 32 * 1024  #: well under any AF_UNIX datagram limit
 MAX_FRAME = CHUNK + 64

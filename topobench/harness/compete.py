@@ -7,8 +7,11 @@ uninterrupted one (the leaderboard is built from the records of the planned
 trials only, sorted, with no timing in the ranking keys but median cover).
 ``force=True`` reruns every planned trial.
 
+Trials run in batches of one entry per contestant child (``batch``, see
+:mod:`.executors`); each still has its own limits, status and record.
+
 Progress: a live rich bar (done, failed, ETA) on a terminal; on a pipe, a
-plain line every 5% so logs stay readable.
+plain line every 5% so logs stay readable.  Either counts trials.
 """
 
 from __future__ import annotations
@@ -122,19 +125,20 @@ def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
 def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None, console: Console,
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
-            record: RecordPlan | None = None, all_installed: bool = False, sandbox: str = "auto") -> CompeteOutcome:
+            record: RecordPlan | None = None, all_installed: bool = False, sandbox: str = "auto",
+            batch: int | None = None) -> CompeteOutcome:
     check_executor(executor)
     check_competition(comp, CatalogEntries(cat), tracks, entries, all_installed)
     check_outputs(comp, results, out_dir, record)
     tasks = plan(comp, cat, tracks, entries, all_installed)
     with ResultsStore(results, model=CompetitionRecord, lock=True) as store:
         return _compete(comp, cat, tasks, store, results, out_dir, console, executor, workers, scheduler, force,
-                        record, sandbox)
+                        record, sandbox, batch)
 
 
 def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsStore, results: Path,
              out_dir: Path | None, console: Console, executor: str, workers: int | None, scheduler: str | None,
-             force: bool, record: RecordPlan | None, sandbox: str) -> CompeteOutcome:
+             force: bool, record: RecordPlan | None, sandbox: str, batch: int | None = None) -> CompeteOutcome:
     reg = referee_registry(cat)
     refuse_foreign(store, comp)
     torn = store.drop_torn_line()
@@ -150,13 +154,13 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
     with ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers or default_workers()) as boxes:
         if todo:
             failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg,
-                                       boxes)
+                                       boxes, batch)
         if record is not None and record.mode == "failed":
             bad = [t for t in todo if store.get(t.key)["result"]["status"] in FAILED]  # type: ignore[index]
             if bad:
                 console.print(f"recording {len(bad)} failed trial(s) into {record.folder}")
                 for _ in run_tasks(executor, bad, limits, workers, scheduler, {t.key: record.path(t) for t in bad},
-                                   reg, boxes):
+                                   reg, boxes, batch):
                     pass
         sandbox_used = boxes.describe()
     env = leaderboard.environment()
@@ -201,7 +205,7 @@ def refuse_foreign(store: ResultsStore, comp: Competition) -> None:
 
 def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, console: Console, executor: str,
                       workers: int | None, scheduler: str | None, recordings: dict[str, Any], reg: Any = None,
-                      contestants: ContestantPool | None = None) -> int:
+                      contestants: ContestantPool | None = None, batch: int | None = None) -> int:
     """Run ``todo``, appending each result to ``store`` as it arrives, with progress
     on ``console``; returns how many failed (also used by ``reproduce``).
 
@@ -221,7 +225,7 @@ def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, con
         store.append(record_of(task, outcome))
         failed += outcome["status"] in FAILED
 
-    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg, contestants)
+    stream = run_tasks(executor, todo, limits, workers, scheduler, recordings, reg, contestants, batch)
     if console.is_terminal:
         cols = (TextColumn("[bold]trials"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
                 TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn())

@@ -8,14 +8,36 @@ processes, limits and result are the same wherever it runs; only the measured
 times differ.  Results stream back as trials finish, and the caller appends
 each to the store at once.
 
+Batches.  Forking a contestant child and setting it up costs about as much as
+a short trial, so plain trials run in *batches* (:func:`batches`): trials
+whose contestant is built alike (the same strategy, manager, options and
+plugins: one entry of one track, or of several tracks that use it alike) run
+one after another on one child (:class:`~topobench.harness.referee.Batch`),
+each with its own limits, status and peak memory; a trial that ends any way
+but ``ok`` or ``exhausted`` ends its child, and the rest of the batch goes on
+in a fresh one.  A batch takes consecutive such trials in plan order, at most
+``batch`` of them (:data:`BATCH`; ``compete --batch 1`` is one child per
+trial), and batches start in the order of their first trial, so one run's
+batches are the same every time (a resumed run batches what is left).  The
+count bounds how long one child lives and how much memory drift a child may
+carry (it retires past
+:data:`~topobench.contestant.RETIRE_GROWTH_MB` anyway); time is balanced
+among local workers instead, since a worker with nothing left to start takes
+the second half of the unstarted trials of the fullest running batch.
+Results still come back one trial at a time, in the order they finish, so
+progress bars count trials and an interrupted run loses only what was in
+flight.
+
 ``local``: ``workers`` threads in this process, each refereeing one trial at a
 time (default: one per core), sharing one :class:`ContestantPool`.
 
-``dask``: ``client.map(..., pure=False)`` on a ``distributed`` cluster — the
-scheduler at ``scheduler`` or, without one, a ``LocalCluster`` of ``workers``
-single-threaded worker processes.  Each worker keeps its own pool and, before
-its first trial, checks that every plugin the trial needs is installed there
-with the client's content hash (else an
+``dask``: ``client.submit(..., pure=False)`` per batch on a ``distributed``
+cluster — the scheduler at ``scheduler`` or, without one, a ``LocalCluster``
+of ``workers`` single-threaded worker processes.  A batch is one Dask task
+(at most :data:`DASK_BATCH` trials: its results arrive together, and a lost
+worker loses the whole batch, which is then retried).  Each worker keeps its
+own pool and, before its first trial, checks that every plugin the trial
+needs is installed there with the client's content hash (else an
 :class:`~topobench.errors.InfrastructureError` ``plugin-mismatch``, never a
 result).
 
@@ -31,23 +53,30 @@ the scheduler recompute only what was in flight.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import queue
-from collections.abc import Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+import threading
+from collections import deque
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from ..competitions import Task
 from ..errors import InfrastructureError, OptionError, one_line
 from .isolation import Limits, run_isolated
-from .referee import ContestantPool
+from .referee import Batch, ContestantPool
 
 EXECUTORS = ("local", "dask")
 #: an infrastructure failure of a trial is retried this many times before it is reported
 RETRIES = 2
 #: a trial's result, or the infrastructure failure that remained after the retries
 Outcome = dict[str, Any] | InfrastructureError
+#: plain trials one contestant child runs in a row, at most (``compete --batch``)
+BATCH = 16
+#: the same on Dask, where a batch is one task whose results arrive together
+DASK_BATCH = 8
 
 
 def default_workers() -> int:
@@ -57,10 +86,39 @@ def default_workers() -> int:
 Record = tuple[str, str, int] | None
 
 
-def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool, reg: Any = None) -> dict[str, Any]:
+def batch_key(task: Task) -> tuple[Any, ...] | None:
+    """What a trial's contestant child is built from, or None for a trusted trial kind
+    (never batched: each runs in a fresh process of the trusted forkserver)."""
+    if task.kind is not None:
+        return None
+    s = task.spec
+    return (s.strategy, json.dumps(s.strategy_options, sort_keys=True), s.manager,
+            json.dumps(s.manager_options, sort_keys=True), tuple(sorted(task.plugins.items())))
+
+
+def batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
+    """``tasks`` in batches of at most ``size`` trials with one :func:`batch_key`, each
+    taking the next such trials in plan order, listed in the order of their first."""
+    out: list[list[Task]] = []
+    growing: dict[tuple[Any, ...], list[Task]] = {}
+    for t in tasks:
+        key = batch_key(t)
+        b = growing.get(key) if key is not None else None
+        if b is None or len(b) >= size:
+            b = []
+            out.append(b)
+            if key is not None:
+                growing[key] = b
+        b.append(t)
+    return out
+
+
+def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool | None, reg: Any = None,
+            batch: Batch | None = None) -> dict[str, Any]:
     """One task's result payload: a trial kind in the trusted forkserver, a plain
-    trial refereed against a contestant from ``pool``.  An option the contestant
-    refuses becomes the entry's ``error``; an infrastructure failure propagates."""
+    trial refereed against a contestant from ``pool`` (on ``batch``'s child when it
+    may).  An option the contestant refuses becomes the entry's ``error``; an
+    infrastructure failure propagates."""
     if task.kind is not None:
         return run_isolated(task.spec, limits, record, task.kind)
     from ..errors import OptionError
@@ -72,10 +130,25 @@ def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool, re
         from ..recording import TrialRecorder
 
         observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
+    assert pool is not None, "a plain trial needs a contestant pool"
     try:
-        return referee_trial(task.spec, limits, tuple(sorted(task.plugins)), pool, reg, observer).payload()
+        return referee_trial(task.spec, limits, tuple(sorted(task.plugins)), pool, reg, observer, batch).payload()
     except OptionError as exc:
         return {**TrialResult(status="error", reason=str(exc)).model_dump(mode="json"), "peak_rss": None}
+
+
+def run_batch(tasks: Iterable[Task], limits: Limits, records: dict[str, Record], pool: ContestantPool | None,
+              reg: Any = None) -> Iterator[tuple[Task, Outcome]]:
+    """Each of ``tasks`` (taken one at a time, so the iterable may grow or shrink
+    meanwhile) run as one batch: its result, or the infrastructure failure that
+    stopped it — the batch goes on either way."""
+    with Batch() as batch:
+        for task in tasks:
+            try:
+                outcome: Outcome = run_one(task, limits, records.get(task.key), pool, reg, batch)
+            except InfrastructureError as exc:
+                outcome = exc
+            yield task, outcome
 
 
 _WORKER: dict[str, Any] = {}
@@ -104,67 +177,151 @@ def _worker_state(limits: Limits, plugins: dict[str, str]) -> tuple[ContestantPo
     return _WORKER[key]
 
 
-def dask_trial(task_json: str, limits: Limits, record: Record = None) -> dict[str, Any]:
-    """The task a Dask worker runs (importable by name, as Dask requires).
-
-    Dask starts its worker processes as daemons, and multiprocessing refuses
+def _allow_children() -> None:
+    """Dask starts its worker processes as daemons, and multiprocessing refuses
     to start children from a daemon.  The refusal only protects against
     orphans at exit; every trial process here is joined or killed before the
-    task returns, so the flag is cleared for this worker process.
-    """
+    task returns, so the flag is cleared for this worker process."""
     import multiprocessing
 
     proc = multiprocessing.current_process()
     if proc.daemon:
         proc._config["daemon"] = False  # type: ignore[attr-defined]
-    task = Task.model_validate_json(task_json)
-    if task.kind is not None:
-        return run_isolated(task.spec, limits, record, task.kind)
-    pool, reg = _worker_state(limits, task.plugins)
-    return run_one(task, limits, record, pool, reg)
+
+
+def dask_trial(task_json: str, limits: Limits, record: Record = None) -> dict[str, Any]:
+    """One trial as a Dask task (importable by name, as Dask requires): its result,
+    or the infrastructure failure raised."""
+    outcome = dask_batch([task_json], limits, [record])[0]
+    if isinstance(outcome, InfrastructureError):
+        raise outcome
+    return outcome
+
+
+def dask_batch(tasks_json: list[str], limits: Limits, records: list[Record]) -> list[Outcome]:
+    """A batch as one Dask task: each trial's outcome in order, an infrastructure
+    failure in place of a result (:func:`run_batch`); a plugin that differs on
+    this worker fails the whole batch (raised)."""
+    _allow_children()
+    tasks = [Task.model_validate_json(t) for t in tasks_json]
+    plain = next((t for t in tasks if t.kind is None), None)
+    pool, reg = _worker_state(limits, plain.plugins) if plain is not None else (None, None)
+    by_key = {t.key: r for t, r in zip(tasks, records)}
+    return [outcome for _, outcome in run_batch(tasks, limits, by_key, pool, reg)]
+
+
+class _Pending:
+    """A running batch's trials not yet started: taken from the front by the worker
+    running it, a retry put back in front, the back half taken by an idle worker."""
+
+    def __init__(self, tasks: Iterable[Task], stop: threading.Event) -> None:
+        self._todo = deque(tasks)
+        self._stop = stop
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._todo)
+
+    def __iter__(self) -> Iterator[Task]:
+        while not self._stop.is_set():
+            with self._lock:
+                if not self._todo:
+                    return
+                task = self._todo.popleft()
+            yield task
+
+    def put_back(self, task: Task) -> None:
+        with self._lock:
+            self._todo.appendleft(task)
+
+    def split(self) -> list[Task]:
+        """The back half of what is not yet started (rounded up), taken out."""
+        with self._lock:
+            n = (len(self._todo) + 1) // 2
+            return [self._todo.pop() for _ in range(n)][::-1]
+
+
+class _Work:
+    """The batches of a local run for its worker threads: the next one in order, or,
+    once none is left, the back half of the fullest running one."""
+
+    def __init__(self, batches: list[list[Task]], stop: threading.Event) -> None:
+        self._queue = deque(_Pending(b, stop) for b in batches)
+        self._running: list[_Pending] = []
+        self._stop = stop
+        self._lock = threading.Lock()
+
+    def take(self) -> _Pending | None:
+        with self._lock:
+            if self._stop.is_set():
+                return None
+            if self._queue:
+                todo = self._queue.popleft()
+            else:
+                fullest = max(self._running, key=len, default=None)
+                if fullest is None or not len(fullest):
+                    return None
+                todo = _Pending(fullest.split(), self._stop)
+            self._running.append(todo)
+            return todo
+
+    def done(self, todo: _Pending) -> None:
+        with self._lock:
+            self._running.remove(todo)
 
 
 def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None,
-              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, Outcome]]:
+              contestants: ContestantPool | None = None, batch: int = BATCH) -> Iterator[tuple[Task, Outcome]]:
     """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
     own = contestants is None
     boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers)
-    finished: queue.SimpleQueue[tuple[Future[dict[str, Any]], Task]] = queue.SimpleQueue()
-    try:
-        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-            live: set[Future[dict[str, Any]]] = set()
+    stop = threading.Event()
+    work = _Work(batches(tasks, batch), stop)
+    tries = dict.fromkeys((t.key for t in tasks), 1)
+    #: a result, a worker's unexpected exception, or None when a worker has finished
+    finished: queue.SimpleQueue[tuple[Task, Outcome] | BaseException | None] = queue.SimpleQueue()
 
-            def submit(t: Task) -> None:
-                f = pool.submit(run_one, t, limits, records.get(t.key), boxes, reg)
-                live.add(f)
-                f.add_done_callback(lambda f: finished.put((f, t)))
-
-            for t in tasks:
-                submit(t)
-            tries = dict.fromkeys((t.key for t in tasks), 1)
-            try:
-                while live:
-                    done, task = finished.get()
-                    live.discard(done)
-                    try:
-                        outcome: Outcome = done.result()
-                    except InfrastructureError as exc:
-                        if tries[task.key] <= RETRIES:
+    def worker() -> None:
+        try:
+            while (todo := work.take()) is not None:
+                try:
+                    for task, outcome in run_batch(todo, limits, records, boxes, reg):
+                        if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
                             tries[task.key] += 1
-                            submit(task)
-                            continue
-                        outcome = exc
-                    yield task, outcome
+                            todo.put_back(task)  # run again next, on a fresh child
+                        else:
+                            finished.put((task, outcome))
+                finally:
+                    work.done(todo)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            finished.put(exc)
+        finally:
+            finished.put(None)
+
+    n = max(1, workers)
+    try:
+        with ThreadPoolExecutor(max_workers=n) as pool:
+            for _ in range(n):
+                pool.submit(worker)
+            try:
+                running = n
+                while running:
+                    item = finished.get()
+                    if item is None:
+                        running -= 1
+                    elif isinstance(item, BaseException):
+                        raise item
+                    else:
+                        yield item
             finally:
-                for f in live:
-                    f.cancel()
+                stop.set()  # workers start nothing more; the trials in flight finish
     finally:
         if own:
             boxes.close()
 
 
 def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None,
-             records: dict[str, Record]) -> Iterator[tuple[Task, Outcome]]:
+             records: dict[str, Record], batch: int = DASK_BATCH) -> Iterator[tuple[Task, Outcome]]:
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -185,52 +342,56 @@ def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        yield from _dask_stream(client, tasks, limits, records)
+        yield from _dask_stream(client, tasks, limits, records, batch)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
 
 
-def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: dict[str, Record]
+def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: dict[str, Record], batch: int
                  ) -> Iterator[tuple[Task, Outcome]]:
-    """Results as they arrive; each future is released as soon as its result is
-    taken (the scheduler would otherwise keep every finished result, and recompute
-    them all when a worker that held some dies)."""
+    """Results as their batches arrive; each future is released as soon as its
+    results are taken (the scheduler would otherwise keep every finished result,
+    and recompute them all when a worker that held some dies)."""
     from distributed import as_completed as dask_completed
 
-    def submit(t: Task) -> Any:
-        return client.submit(dask_trial, t.model_dump_json(), limits, records.get(t.key), pure=False)
+    def submit(b: list[Task]) -> Any:
+        return client.submit(dask_batch, [t.model_dump_json() for t in b], limits,
+                             [records.get(t.key) for t in b], pure=False)
 
-    pending = {}
-    for t in tasks:
-        f = submit(t)
-        pending[f.key] = (f, t)
+    pending: dict[str, tuple[Any, list[Task]]] = {}
+    for b in batches(tasks, batch):
+        f = submit(b)
+        pending[f.key] = (f, b)
     tries = dict.fromkeys((t.key for t in tasks), 1)
     stream = dask_completed([f for f, _ in pending.values()])
     for f in stream:
-        _, task = pending.pop(f.key)
+        _, done = pending.pop(f.key)
         try:
-            outcome: Outcome = f.result()
+            outcomes: list[Outcome] = f.result()
         except InfrastructureError as exc:
-            outcome = exc
+            outcomes = [exc] * len(done)
         except Exception as exc:  # noqa: BLE001 - what Dask raises when it, not the trial, failed
-            outcome = _dask_failure(exc)
+            outcomes = [_dask_failure(exc)] * len(done)
         finally:
             f.release()
-        if isinstance(outcome, InfrastructureError) and outcome.kind == "scheduler-lost":
-            # nothing more can run: every trial still out is unrun, not retried
+        again: list[Task] = []
+        for k, (task, outcome) in enumerate(zip(done, outcomes)):
+            if isinstance(outcome, InfrastructureError) and outcome.kind == "scheduler-lost":
+                # nothing more can run: every trial still out is unrun, not retried
+                for t in done[k:] + [t for _, b in pending.values() for t in b]:
+                    yield t, outcome
+                return
+            if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
+                tries[task.key] += 1
+                again.append(task)
+                continue
             yield task, outcome
-            for _, t in pending.values():
-                yield t, outcome
-            return
-        if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
-            tries[task.key] += 1
-            again = submit(task)
-            pending[again.key] = (again, task)
-            stream.add(again)
-            continue
-        yield task, outcome
+        if again:
+            f = submit(again)
+            pending[f.key] = (f, again)
+            stream.add(f)
 
 
 def _dask_failure(exc: BaseException) -> InfrastructureError:
@@ -254,14 +415,15 @@ def check_executor(executor: str) -> None:
 
 def run_tasks(executor: str, tasks: Sequence[Task], limits: Limits, workers: int | None = None,
               scheduler: str | None = None, records: dict[str, Record] | None = None, reg: Any = None,
-              contestants: ContestantPool | None = None) -> Iterator[tuple[Task, Outcome]]:
+              contestants: ContestantPool | None = None, batch: int | None = None) -> Iterator[tuple[Task, Outcome]]:
     """Results as trials finish; ``records[key] = (path, id, top k)`` records that trial;
-    ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites).
+    ``reg`` resolves worlds locally (built-ins and the catalog's plugin suites);
+    ``batch`` bounds a batch (default :data:`BATCH`, on Dask :data:`DASK_BATCH`).
     An infrastructure failure that remains after :data:`RETRIES` comes in place
     of a result: the caller must not store it."""
     workers = workers or default_workers()
     records = records or {}
     if executor == "local":
-        return run_local(tasks, limits, workers, records, reg, contestants)
+        return run_local(tasks, limits, workers, records, reg, contestants, batch or BATCH)
     check_executor(executor)
-    return run_dask(tasks, limits, workers, scheduler, records)
+    return run_dask(tasks, limits, workers, scheduler, records, batch or DASK_BATCH)

@@ -20,13 +20,27 @@ from the contestant beyond the socket between them.
 Speed.  A per-trial interpreter start would cost ~1 s, so each executor slot
 keeps one *zygote* per set of plugins (:class:`ContestantPool`): a sandboxed
 contestant interpreter that has imported the built-ins, warmed the kernels and
-loaded only the plugins of one entry, and forks one child per trial.  Each
+loaded only the plugins of one entry, and forks children that run trials.
+Forking and setting up a child costs ~20 ms, as much as a short trial, so a
+child runs a *batch* of trials of one entry (:class:`Batch`), each with a
+fresh strategy and manager, its own limits, status and peak memory.  Each
 step is one round trip: the referee knows, when it sends an observation,
 whether the walk goes on (:func:`~topobench.harness.trial.continues`), so the
 contestant updates its manager and asks its strategy for the next action in
-one go; when the walk ends it sends the final hypotheses unasked.  Between
-trials every process of the sandbox but the zygote is killed, so nothing a
-trial starts outlives it.
+one go; when the walk ends it sends the final hypotheses unasked.  After
+every trial every process of the sandbox but the zygote and the batch's child
+is killed, so nothing a trial starts outlives it.
+
+Batches.  A child goes on to the batch's next trial only after a trial that
+ended ``ok`` or ``exhausted`` within the sandbox's budget; any other ending —
+a failure, a timeout, a death, ``oom`` — ends the child as it ends a trial
+today, and the rest of the batch runs in a fresh child (never lost, never run
+twice).  What trials of one batch share is the child's process: a plugin
+could carry state from one trial to the next in module globals (it sees
+nothing of the truth either way, and everything it could learn so is in the
+installed suites it can read anyway); for an honest plugin — one whose every
+choice comes from ``reset(seed)``, as ``topobench check`` tests — the records
+are those of one child per trial, and ``compete --batch 1`` runs exactly that.
 
 Recording.  The recorder stays here; each step it asks the contestant for a
 snapshot (how many hypotheses it holds, its whole ranking, its recoveries),
@@ -72,6 +86,7 @@ MAX_HYPOTHESES = 1 << 20
 MAX_VERTICES = 1 << 20
 MAX_BLOB_BYTES = 512 * 2**20
 ZYGOTES_PER_SLOT = 6
+OK = ("ok", "exhausted")  #: the statuses after which a child may run the batch's next trial
 
 _Int = Annotated[int, Field(strict=True, ge=0, le=MAX_VERTICES * 64)]
 
@@ -266,7 +281,23 @@ class Contestant:
 
     def hello(self) -> None:
         """The child's first word: built (``K``), or why not."""
-        frame = self._recv()
+        self._greeted(self._recv())
+
+    def next(self) -> bool:
+        """Ask a child that ran the last trial of the batch for the next one: True when
+        it is ready (or failed to be, kept in :attr:`fault` for the trial's first
+        call), False when it retired and the trial needs a fresh child."""
+        try:
+            self._send(wire.NEXT)
+            frame = self._recv()
+        except TrialFault:
+            return True
+        if frame[:1] == wire.RETIRED:
+            return False
+        self._greeted(frame)
+        return True
+
+    def _greeted(self, frame: bytes) -> None:
         if frame[:1] == wire.FAILED:
             doc: _FailureDoc = self._blob(_FAILURE)
             self.exc = doc.exc
@@ -452,7 +483,7 @@ class Zygote:
         except (OSError, EOFError, wire.WireError, ValueError):
             ready = None
         if not isinstance(ready, dict):
-            tail = self.tail(0)
+            tail = self.tail()
             self.close()
             raise InfrastructureError("sandbox", "the contestant did not start"
                                       + (f"; its output ends: {tail[-300:]}" if tail else ""))
@@ -464,29 +495,36 @@ class Zygote:
             raise InfrastructureError("plugin-mismatch", f"plugin {missing[0]!r} did not load in the contestant"
                                       + (f": {why[missing[0]]}" if missing[0] in why else ""))
         self.child_exit: int | None = None
+        self.pings = ready.get("pings") is True  #: it answers a ping while its child runs (batches need that)
 
     @property
     def alive(self) -> bool:
         return self.box is not None and self.box.poll() is None
 
-    def tail(self, offset: int) -> str | None:
+    def tail(self) -> str | None:
+        """The end of the output since the trial began."""
         try:
             with open(self.out_path, "rb") as f:
                 f.seek(0, os.SEEK_END)
                 size = f.tell()
-                f.seek(max(offset, size - STDERR_TAIL))
+                f.seek(max(0, size - STDERR_TAIL))
                 text = f.read().decode("utf-8", "replace").strip()
         except OSError:
             return None
         return text or None
 
-    def begin(self, request: dict[str, Any], limits: Limits) -> tuple[Contestant, int]:
-        mine, theirs = wire.socketpair()
-        try:  # each trial's output starts afresh (the file is O_APPEND): one trial's prints never fill the
-            os.truncate(self.out_path, 0)  # size limit of the next, and the tail is this trial's alone
+    def fresh_output(self) -> None:
+        """Each trial's output starts afresh (the file is O_APPEND): one trial's prints
+        never fill the size limit of the next, and the tail is this trial's alone."""
+        try:
+            os.truncate(self.out_path, 0)
         except OSError:
             pass
-        offset = 0
+
+    def begin(self, request: dict[str, Any], limits: Limits) -> Contestant:
+        """Fork a child for ``request``; its connection (the first trial's clock starts now)."""
+        mine, theirs = wire.socketpair()
+        self.fresh_output()
         self.child_exit = None
         try:
             socket.send_fds(self.ctl, [b"F" + json.dumps(request).encode()], [theirs.fileno()])
@@ -495,8 +533,17 @@ class Zygote:
             raise
         finally:
             theirs.close()
-        conn = Contestant(mine, limits, self, request)
-        return conn, offset
+        return Contestant(mine, limits, self, request)
+
+    def next_trial(self, conn: Contestant, limits: Limits) -> Contestant | None:
+        """The connection for the batch's next trial on the child that ran ``conn``'s
+        (its clock starts now), or None when that child retired (then ended here)."""
+        nxt = Contestant(conn.sock, limits, self, conn.request)
+        self.fresh_output()
+        if nxt.next():
+            return nxt
+        self.end(nxt)  # it exits by itself; whatever it might report now, no trial is running
+        return None
 
     def _child_exit(self, timeout: float) -> int | None:
         if self.child_exit is None:
@@ -505,12 +552,30 @@ class Zygote:
                 msg = self.ctl.recv(64)
             except (socket.timeout, OSError):
                 return None
-            if msg[:1] == b"X":
-                try:
-                    self.child_exit = int(msg[1:])
-                except ValueError:
-                    self.child_exit = None
+            self._exit_report(msg)
         return self.child_exit
+
+    def _exit_report(self, msg: bytes) -> None:
+        if msg[:1] == b"X":
+            try:
+                self.child_exit = int(msg[1:])
+            except ValueError:
+                self.child_exit = None
+
+    def ping(self, timeout: float = 2.0) -> bool:
+        """Whether the zygote answers while its child runs: it ran code after the
+        trial, so no SIGKILL was pending on it (its exit can lag the signal by tens
+        of milliseconds).  A child exit reported meanwhile is noted, and is a no."""
+        if not self.pings:
+            return False
+        self.ctl.settimeout(timeout)
+        try:
+            self.ctl.sendall(wire.PING)
+            msg = self.ctl.recv(64)
+        except (socket.timeout, OSError):
+            return False
+        self._exit_report(msg)
+        return msg == wire.PONG
 
     def death_fault(self, step: int) -> TrialFault:
         """Why the child's socket closed: the sandbox's budget, a signal, an exit."""
@@ -530,6 +595,31 @@ class Zygote:
     def kill_trial(self) -> None:
         if self.box is not None:
             self.box.kill_others()
+
+    def between(self, conn: Contestant) -> tuple[bool, TrialFault | None]:
+        """After a trial that ended well on a child that may run the batch's next one:
+        the checks of :meth:`end` without ending the child.  Whether it goes on, and
+        a fault that replaces the trial's result (as :meth:`end` returns it).
+
+        The sandbox's budget is measured now, while the child lives, every process
+        but the zygote and the child is killed, and then the zygote must answer a
+        :meth:`ping`.  Over budget, the child gone or the zygote silent (a trial
+        that killed its process group), it is :meth:`end` after all; when the
+        trial's leftovers could only be stopped by killing the whole sandbox (a
+        fork bomb racing the kills) the trial's result stands, as it does when
+        :meth:`end` kills them after the child's exit, and the batch goes on in a
+        fresh zygote.
+        """
+        box = self.box
+        child = max(box.command_children(), key=lambda p: p.start, default=None) if box is not None else None
+        if box is None or child is None or box.over_budget(now=True) is not None:
+            return False, self.end(conn)
+        if not box.kill_others(spare=child.pid):
+            self.close()
+            return False, None
+        if not self.ping():
+            return False, self.end(conn)
+        return True, None
 
     def end(self, conn: Contestant) -> TrialFault | None:
         """Close the trial: its child and everything it started die before the next.
@@ -637,16 +727,83 @@ class Refereed:
         return doc
 
 
+def _request(spec: TrialSpec, limits: Limits, pool: ContestantPool) -> dict[str, Any]:
+    """What the zygote builds a child for: everything of the trial the contestant side holds."""
+    return {"strategy": spec.strategy, "strategy_options": spec.strategy_options, "manager": spec.manager,
+            "manager_options": spec.manager_options, "memory_mb": limits.memory_mb, "spin_s": pool.spin_s}
+
+
+def _open(pool: ContestantPool, plugins: tuple[str, ...], request: dict[str, Any], limits: Limits
+          ) -> tuple[Zygote, Contestant]:
+    """A fresh child for ``request``, greeted (a failure to build is kept in its ``fault``,
+    an option it refuses is an :class:`OptionError`, the child ended)."""
+    zygote = pool.zygote(plugins)
+    try:
+        conn = zygote.begin(request, limits)
+    except OSError:
+        zygote.close()  # died between trials (e.g. a killpg of the last one): a fresh one
+        zygote = pool.zygote(plugins)
+        conn = zygote.begin(request, limits)
+    try:
+        conn.hello()
+    except TrialFault:
+        pass  # kept in conn.fault: the trial reports it at its first call
+    except BaseException:
+        zygote.end(conn)
+        raise
+    return zygote, conn
+
+
+def _walk(spec: TrialSpec, conn: Contestant, reg: Any, observer: TrialObserver | None) -> Refereed:
+    outcome = run_trial(spec, reg, observer=observer,
+                        agents=lambda stop, robot: (RemoteStrategy(conn), RemoteManager(conn, stop, robot)))
+    final = conn.final
+    return Refereed(outcome, final.stats.peak_rss or None if final is not None else None, None,
+                    final.stats if final is not None else None, conn.exc)
+
+
+def _settle(zygote: Zygote, conn: Contestant, done: list[Refereed], reuse: bool) -> bool:
+    """The end of a child's trial (``done``: its walks): the end-of-trial checks, a fault
+    that replaces the results, the output's tail on failed ones.  True when the child
+    goes on to the batch's next trial (only if ``reuse`` and every walk ended well)."""
+    tail = zygote.tail()
+    if reuse and conn.fault is None and all(r.outcome.result.status in OK for r in done):
+        goes_on, broken = zygote.between(conn)
+    else:
+        goes_on, broken = False, zygote.end(conn)
+    for r in done:
+        if broken is not None:
+            r.outcome.result = TrialResult(status=broken.status, reason=str(broken))
+            r.peak_rss = None
+        if r.outcome.result.status not in OK:
+            r.stderr_tail = tail
+    return goes_on
+
+
 def referee_trial(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], pool: ContestantPool,
-                  reg: Any = None, observer: TrialObserver | None = None) -> Refereed:
+                  reg: Any = None, observer: TrialObserver | None = None, batch: "Batch | None" = None) -> Refereed:
     """Run ``spec`` against a contestant from ``pool`` that loads ``plugins``.
 
     ``reg`` resolves the world (the built-ins and plugin suites as data, see
     :func:`~topobench.harness.catalog.referee_registry`).  An option the
     contestant refuses is an :class:`~topobench.errors.OptionError`; a sandbox
     that cannot start, an :class:`~topobench.errors.InfrastructureError`.
+    With ``batch`` the trial runs on the child that ran the batch's last trial
+    when it may (:class:`Batch`), else on a fresh one.
     """
-    return referee_walks(spec, limits, plugins, pool, reg, observer)[0]
+    if batch is None:
+        return referee_walks(spec, limits, plugins, pool, reg, observer)[0]
+    from ..plugins import builtin_registry
+
+    zygote, conn = batch.child(pool, plugins, _request(spec, limits, pool), limits)
+    try:
+        refereed = _walk(spec, conn, reg or builtin_registry(), observer)
+    except BaseException:
+        zygote.end(conn)
+        raise
+    if _settle(zygote, conn, [refereed], reuse=True):
+        batch.keep(zygote, conn)
+    return refereed
 
 
 def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], pool: ContestantPool,
@@ -656,22 +813,9 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
     (``topobench check``'s determinism test).  Each walk has its own limits."""
     from ..plugins import builtin_registry
 
-    zygote = pool.zygote(plugins)
-    request = {"strategy": spec.strategy, "strategy_options": spec.strategy_options, "manager": spec.manager,
-               "manager_options": spec.manager_options, "memory_mb": limits.memory_mb,
-               "spin_s": pool.spin_s}
-    try:
-        conn, offset = zygote.begin(request, limits)
-    except OSError:
-        zygote.close()  # died between trials (e.g. a killpg of the last one): a fresh one
-        zygote = pool.zygote(plugins)
-        conn, offset = zygote.begin(request, limits)
+    zygote, conn = _open(pool, plugins, _request(spec, limits, pool), limits)
     done: list[Refereed] = []
     try:
-        try:
-            conn.hello()
-        except TrialFault:
-            pass  # kept in conn.fault: the trial reports it at its first call
         for k in range(walks):
             if k:
                 if conn.fault is not None:
@@ -681,18 +825,57 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
                     conn.again()
                 except TrialFault:
                     pass
-            outcome = run_trial(spec, reg or builtin_registry(), observer=observer if k == 0 else None,
-                                agents=lambda stop, robot: (RemoteStrategy(conn), RemoteManager(conn, stop, robot)))
-            final = conn.final
-            done.append(Refereed(outcome, final.stats.peak_rss or None if final is not None else None, None,
-                                 final.stats if final is not None else None, conn.exc))
+            done.append(_walk(spec, conn, reg or builtin_registry(), observer if k == 0 else None))
     finally:
-        tail = zygote.tail(offset)
-        broken = zygote.end(conn)
-    for r in done:
-        if broken is not None:
-            r.outcome.result = TrialResult(status=broken.status, reason=str(broken))
-            r.peak_rss = None
-        if r.outcome.result.status not in ("ok", "exhausted"):
-            r.stderr_tail = tail
+        _settle(zygote, conn, done, reuse=False)
     return done
+
+
+class Batch:
+    """Trials of one entry run one after another on as few contestant children as
+    their endings allow: pass it to :func:`referee_trial` for each, from one
+    thread, and close it at the end (a context manager).
+
+    Each trial keeps its own wall-time limits (its clock starts when its child
+    is asked for it: building its strategy and manager is part of it), status,
+    peak memory and output tail.  The child that ran the last trial runs the
+    next one when that trial ended ``ok`` or ``exhausted`` within budget, the
+    request (strategy, manager, options, memory) is the same, and the child
+    does not retire; otherwise the next trial gets a fresh child — so a trial
+    that kills, hangs or overloads its child costs only itself.  The records are
+    those of :func:`referee_trial` alone for a plugin whose every choice comes
+    from ``reset(seed)``.
+    """
+
+    def __init__(self) -> None:
+        self._zygote: Zygote | None = None
+        self._last: Contestant | None = None  # the connection of a child that may run the next trial
+        self._plugins: tuple[str, ...] = ()
+
+    def child(self, pool: ContestantPool, plugins: tuple[str, ...], request: dict[str, Any], limits: Limits
+              ) -> tuple[Zygote, Contestant]:
+        """The zygote and connection for the next trial: the kept child asked for it, or a fresh one."""
+        zygote, last, self._zygote, self._last = self._zygote, self._last, None, None
+        if zygote is not None and last is not None:
+            if zygote.alive and last.request == request and self._plugins == plugins:
+                conn = zygote.next_trial(last, limits)
+                if conn is not None:
+                    return zygote, conn
+            else:
+                zygote.end(last)
+        return _open(pool, plugins, request, limits)
+
+    def keep(self, zygote: Zygote, conn: Contestant) -> None:
+        self._zygote, self._last, self._plugins = zygote, conn, zygote.plugins
+
+    def close(self) -> None:
+        """End the kept child, if any (the zygote stays in its pool)."""
+        zygote, last, self._zygote, self._last = self._zygote, self._last, None, None
+        if zygote is not None and last is not None:
+            zygote.end(last)
+
+    def __enter__(self) -> "Batch":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

@@ -741,7 +741,7 @@ class Sandboxed:
             if self._ended:
                 return
             if self._init is None:
-                self._kill_process_members(keep=None)
+                self._kill_process_members()
             else:
                 self._await_namespace_end()
             self._finish()
@@ -769,42 +769,50 @@ class Sandboxed:
                 self._popen.wait()
                 self._await_namespace_end()
             else:
-                self._kill_process_members(keep=None)
+                self._kill_process_members()
                 self._popen.wait()
             self._finish()
 
-    def kill_others(self) -> None:
-        """Kill every process of the sandbox except the one running ``argv``
-        (between two trials, so nothing a trial started outlives it).  If some
-        still appear after repeated rounds (a fork bomb racing the kills) the
-        whole sandbox is killed instead."""
+    def command_children(self) -> list[Proc]:
+        """The live children of the process running ``argv`` (host pids)."""
+        if self._top is None or not alive(self._top):
+            return []
+        return [p for pid in children(self._top.pid) if (p := read_stat(pid)) and p.state not in ("Z", "X")]
+
+    def kill_others(self, spare: int | None = None) -> bool:
+        """Kill every process of the sandbox except the one running ``argv`` and
+        ``spare`` (a host pid: a child that goes on to run another trial) — between
+        two trials, so nothing a trial started outlives it.  If some still appear
+        after repeated rounds (a fork bomb racing the kills) the whole sandbox is
+        killed instead, and the answer is False."""
         if self._top is None:
-            return
+            return True
+        keep = {self._top.pid} | ({spare} if spare is not None else set())
         if self._init is not None:
-            keep = {self._init.pid, self._top.pid}
+            keep.add(self._init.pid)
             for _ in range(100):
                 others = [p for p in self._members() if p.pid not in keep]
                 if not others:
-                    return
+                    return True
                 for p in others:
                     sigkill(p.pid)
                 time.sleep(0.001)
-            self.kill()
-        elif not self._kill_process_members(keep=self._top):
-            self.kill()
+        elif self._kill_process_members(keep=frozenset(keep)):
+            return True
+        self.kill()
+        return False
 
-    def _kill_process_members(self, keep: Proc | None) -> bool:
+    def _kill_process_members(self, keep: frozenset[int] = frozenset()) -> bool:
         """Process mode: SIGKILL the group and every process found, until none is
-        found twice in a row.  True when only ``keep`` (if any) is left."""
+        found twice in a row.  True when only the processes ``keep`` (if any) are left."""
         quiet = 0
         for _ in range(200):
-            if keep is None and self._top is not None and self._top.pgrp != os.getpgrp():
+            if not keep and self._top is not None and self._top.pgrp != os.getpgrp():
                 try:
                     os.killpg(self._top.pgrp, signal.SIGKILL)  # its own group: it leads a new session
                 except (ProcessLookupError, PermissionError):
                     pass
-            others = [p for p in self._members(full_scan=True)
-                      if keep is None or p.pid != keep.pid]
+            others = [p for p in self._members(full_scan=True) if p.pid not in keep]
             for p in others:
                 sigkill(p.pid)
             quiet = 0 if others else quiet + 1
