@@ -18,8 +18,12 @@ K trials of the plan, for a quicker look).
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 from topobench.competitions import load_competition
@@ -33,6 +37,8 @@ from topobench.harness.compete import record_of
 
 REG = None
 BEFORE_S, AFTER_S = 397.8, 281.4  #: the one-sitting measurement in the docstring
+BASELINE_VERSION = "0.2.0"
+BASELINE_COMMIT = "48fdd316dda2fc717aa616304f8ca48c3c7e73f9"  #: the commit that made the version 0.2.0
 
 
 def run(executor: str, workers: int, tasks, limits: Limits, scheduler: str | None = None) -> float:
@@ -55,15 +61,81 @@ def dask_run(workers: int, tasks, limits: Limits) -> tuple[float, float]:
         return startup, run("dask", workers, tasks, limits, cluster.scheduler_address)
 
 
+def git_root() -> Path:
+    return Path(subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=Path(__file__).parent, check=True,
+                               capture_output=True, text=True).stdout.strip())
+
+
+def baseline_tree(folder: Path) -> Path:
+    """The ``topobench`` executable of the 0.2.0 tree in ``folder``, built there the
+    first time (a detached git worktree at :data:`BASELINE_COMMIT` with its own
+    venv, topobench and the two shipped plugins installed editable)."""
+    exe = folder / ".venv" / "bin" / "topobench"
+    if exe.exists():
+        return exe
+    root = git_root()
+    if not folder.exists():
+        subprocess.run(["git", "worktree", "add", "--detach", str(folder), BASELINE_COMMIT], cwd=root, check=True)
+    version = tomllib.loads((folder / "pyproject.toml").read_text())["project"]["version"]
+    if version != BASELINE_VERSION:
+        raise SystemExit(f"{folder} holds topobench {version}, not {BASELINE_VERSION}")
+    subprocess.run([sys.executable, "-m", "venv", str(folder / ".venv")], check=True)
+    pip = [str(folder / ".venv" / "bin" / "python"), "-m", "pip", "install", "-q"]
+    subprocess.run([*pip, "-e", str(folder)], check=True)
+    subprocess.run([*pip, "-e", str(folder / "plugins" / "topobench-randomwalk"),
+                    "-e", str(folder / "plugins" / "topobench-infogain")], check=True)
+    return exe
+
+
+def timed_compete(cli: list[str], label: str) -> tuple[float, int]:
+    """Wall time and trial count of ``cli compete standard`` into a fresh results file
+    (run in an empty folder, so nothing is skipped and no committed file changes).
+
+    A one-step ``run`` first, not timed: it compiles or loads that tree's numba kernels,
+    which a competition on a machine that has run topobench before never pays."""
+    with tempfile.TemporaryDirectory(prefix=f"bench-{label}-") as d:
+        env = {**os.environ, "COLUMNS": "200"}
+        subprocess.run([*cli, "run", "--world", "ci-tiny:0", "--strategy", "lbe", "--manager", "hma",
+                        "--stop", "steps:5"], cwd=d, env=env, check=True, capture_output=True)
+        load = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        subprocess.run([*cli, "compete", "standard", "--results", "r.jsonl", "--out", "lb"], cwd=d, env=env,
+                       check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        trials = len(ResultsStore(Path(d) / "r.jsonl"))
+    print(f"  {label:>8}: compete standard {wall:6.1f} s, {trials} trials, {trials / wall:5.2f} trials/s "
+          f"(load average {load:.1f} at the start)", flush=True)
+    return wall, trials
+
+
+def versus_baseline(folder: Path) -> None:
+    """``compete standard`` wall time under 0.2.0 and under this tree, and their ratio (issue 15)."""
+    old = baseline_tree(folder)
+    print(f"compete standard, each tree's own CLI, fresh results, default workers ({os.cpu_count()} CPUs):")
+    t_old, _ = timed_compete([str(old)], BASELINE_VERSION)
+    t_new, _ = timed_compete([sys.executable, "-m", "topobench"], "this")
+    print(f"this tree vs {BASELINE_VERSION}: {t_new / t_old:.2f}x the wall time (goal <= 0.5)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--limit", type=int, default=None)
+    ap.add_argument("--limit", type=int, default=None, help="executors: only the first K trials of the plan")
+    ap.add_argument("--baseline", type=Path, default=Path(tempfile.gettempdir()) / f"topobench-{BASELINE_VERSION}",
+                    help=f"the {BASELINE_VERSION} tree (built there with its venv when missing)")
+    ap.add_argument("--executors", action="store_true",
+                    help="also time the local pool and Dask with 1 and 2 workers on the same trials")
     args = ap.parse_args()
+    versus_baseline(args.baseline)
+    if args.executors:
+        executors(args.limit)
+
+
+def executors(limit: int | None) -> None:
     global REG
     comp = load_competition("standard")
     cat = discover(validation_requests(comp))
     REG = referee_registry(cat)
-    tasks = plan(comp, cat)[: args.limit]
+    tasks = plan(comp, cat)[: limit]
     limits = Limits(comp.time_limit_s, comp.memory_mb)
     print(f"standard competition: {len(tasks)} trials")
     times = {}
