@@ -197,11 +197,66 @@ ATTACK = textwrap.dedent('''
             return super().act(observation, belief)
 
 
+    class Crasher(Honest):
+        """At step 2 of the trials whose seed $ATTACK_CRASH names ("seed:how,..."): exits,
+        is killed, hangs, runs out of memory, leaves a process behind or touches 200 MB
+        and frees it again; every other trial is the honest walk.  A leftover found at
+        the start of a trial halts it at once."""
+
+        def reset(self, seed):
+            super().reset(seed)
+            plan = dict(x.split(":") for x in os.environ.get("ATTACK_CRASH", "").split(",") if x)
+            self.how = plan.get(str(seed))
+            self.litter = any(b"sleep\0313376" in open(f"/proc/{p}/cmdline", "rb").read()
+                              for p in os.listdir("/proc") if p.isdigit() and os.path.exists(f"/proc/{p}/cmdline"))
+
+        def act(self, observation, belief):
+            if self.litter:
+                from topobench.protocols import HALT
+                return HALT
+            if self.tick() == 2 and self.how:
+                if self.how == "exit":
+                    os._exit(7)
+                elif self.how == "kill":
+                    os.kill(os.getpid(), signal.SIGKILL)
+                elif self.how == "hang":
+                    import time
+                    time.sleep(313375)
+                elif self.how == "hog":
+                    bytearray(8 * 2**30)
+                elif self.how == "litter":
+                    import subprocess
+                    subprocess.Popen(["sleep", "313376"], start_new_session=True)
+                elif self.how == "fat":
+                    fat = bytearray(200 * 2**20)
+                    fat[::4096] = b"x" * len(fat[::4096])
+                    del fat
+            return super().act(observation, belief)
+
+
+    RAN = []  # the trials this process has run: shared by a batch's trials, and nothing else
+
+
+    class Stateful(Honest):
+        """Keeps state across the trials of its process (a module global) and shows it:
+        halts at once in every trial but the first its process runs."""
+
+        def reset(self, seed):
+            super().reset(seed)
+            RAN.append(seed)
+
+        def act(self, observation, belief):
+            if len(RAN) > 1:
+                from topobench.protocols import HALT
+                return HALT
+            return super().act(observation, belief)
+
+
     @hookimpl
     def register_strategies(register):
         for name, cls in [("honest", Honest), ("peek", Peek), ("forger", Forger), ("scorer", Scorer),
                           ("killer", Killer), ("spawner", Spawner), ("bomber", Bomber), ("hog", Hog),
-                          ("spy", Spy)]:
+                          ("spy", Spy), ("crasher", Crasher), ("stateful", Stateful)]:
             register(name, cls, description="attack " + name)
 ''')
 
@@ -358,6 +413,64 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     assert len(by_entry["honest"]["content_hash"]) == 64
     assert by_entry["honest"]["content_hash"] != by_entry["saboteur"]["content_hash"]
     assert by_entry["lbe"]["distribution"] == "topobench"
+
+
+CRASHES = {1: "exit", 2: "kill", 3: "hang", 4: "hog", 5: "fat", 6: "litter"}  # world -> how; the rest honest
+
+
+def _crash_competition(tmp_path: Path, worlds: int) -> tuple[Path, dict[str, str]]:
+    """One entry's trials on ``worlds`` worlds, some crashing (:data:`CRASHES`), and the
+    environment that tells the crasher which."""
+    from topobench.competitions import trial_seed
+    from topobench.harness.trial import trial_seeds
+
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps({"name": "crashes", "version": "1", "description": "crashes", "seed": 5,
+                                "time_limit_s": 30, "step_time_limit_s": 2, "memory_mb": 512, "tracks": [
+                                    {"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": worlds}],
+                                     "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:2000",
+                                     "entries": ["crasher", "stateful"]}]}))
+    plan = ",".join(f"{trial_seeds(trial_seed(5, 'ci-tiny', i, 0))[0]}:{how}" for i, how in CRASHES.items())
+    return comp, {"ATTACK_CRASH": plan}
+
+
+def test_batched_trials_give_the_records_of_one_process_each_and_a_crash_takes_only_itself(tmp_path, site):
+    """The same trials with one contestant child per trial (--batch 1) and batched
+    (one worker, so one batch in plan order): identical records, outputs included,
+    for trials that exit, are killed, hang, run out of memory or leave a process
+    behind in the middle of a batch, and for their honest neighbours — which are
+    the trusted in-process walk.  Each trial's peak memory is its own."""
+    comp, crash = _crash_competition(tmp_path, 8)
+    runs = {}
+    for label, extra in (("alone", ["--batch", "1"]), ("batched", [])):
+        res = tmp_path / f"{label}.jsonl"
+        r = run_cli("compete", str(comp), "--results", str(res), "--out", str(tmp_path / label), "--workers", "1",
+                    *extra, env={**_env(site, "attack"), **crash})
+        assert r.code == 0, r.err
+        runs[label] = {(rec["world"], rec["entry"]): rec["result"] for rec in ResultsStore(res).values()}
+    alone, batched = runs["alone"], runs["batched"]
+
+    def same(result: dict) -> dict:
+        return {k: v for k, v in result.items() if k not in TIMING}
+
+    crashers = {w: batched[(w, "crasher")] for w in range(8)}
+    assert {w: same(r) for w, r in crashers.items()} == {w: same(alone[(w, "crasher")]) for w in range(8)}
+    want = _expected(site, 8)
+    for w, got in crashers.items():
+        if CRASHES.get(w) in (None, "litter", "fat"):  # nothing of a neighbour's crash or leftover reached it
+            assert {k: v for k, v in got.items() if k not in TIMING + ("stderr_tail",)} == want[(w, "honest")], w
+    assert crashers[1]["status"] == "error" and "exited (status 7) at step 1" in crashers[1]["reason"]
+    assert crashers[2]["status"] == "error" and "killed by SIGKILL at step 1" in crashers[2]["reason"]
+    assert crashers[3]["status"] == "timeout" and "2 s per-step limit at step 1" in crashers[3]["reason"]
+    assert crashers[4]["status"] == "oom" and "MemoryError" in crashers[4]["reason"]
+    assert all("honest step" in crashers[w]["stderr_tail"] for w in (1, 2, 3, 4))
+    # the peak of the trial that touched 200 MB is its own: the next ones start afresh
+    assert crashers[5]["peak_rss"] - crashers[6]["peak_rss"] > 150 * 2**20, (crashers[5], crashers[6])
+    assert abs(crashers[7]["peak_rss"] - alone[(7, "crasher")]["peak_rss"]) < 50 * 2**20
+    # what trials of one batch share: their process (the accepted limit), and that they did share it
+    assert [batched[(w, "stateful")]["steps"] for w in range(8)] == [want[(0, "honest")]["steps"]] + [0] * 7
+    assert [alone[(w, "stateful")]["steps"] for w in range(8)] == [want[(w, "honest")]["steps"] for w in range(8)]
+    assert _left_behind() == []
 
 
 def test_a_printing_plugin_leaves_run_json_parseable(site):
