@@ -14,14 +14,16 @@ truth exists in its address space.  Two modes:
     names, the validated options or a one-line error.  One process per plugin,
     so one plugin's import-time code cannot touch another's metadata.
 
-``--zygote --fd N --plugins A,B``
+``--zygote --fd N --plugins A,B [--cpu C]``
     Import the built-ins, warm the compiled kernels and load exactly the
     plugins ``A,B`` (those providing one trial's strategy and manager; none for
     the built-ins), then fork one child per trial on request.  A plugin's
     import-time code therefore runs only in the zygote of its own entry and
     reaches no other entry's trials.  The request carries a fresh socket (by
     ``SCM_RIGHTS``) on which the child speaks :mod:`topobench.wire` with the
-    referee; the zygote reports the child's exit status when it ends.
+    referee; the zygote reports the child's exit status when it ends.  With
+    ``--cpu`` it and its children run on that CPU only (the referee's thread
+    runs there too: see :class:`~topobench.harness.referee.ContestantPool`).
 
 A child runs a *batch* of trials of one entry, one after another: after the
 first, each ``NEXT`` frame drops the last trial's strategy and manager and
@@ -137,7 +139,12 @@ def discover(plugin: str, sock: socket.socket) -> None:
 
 # --- the zygote and its trial children -------------------------------------------------
 
-def zygote(plugins: list[str], ctl: socket.socket) -> None:
+def zygote(plugins: list[str], ctl: socket.socket, cpu: int | None = None) -> None:
+    if cpu is not None:  # its children inherit it: each trial shares its referee's CPU
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except (AttributeError, OSError):
+            pass
     from .harness import warm  # noqa: F401 - the built-in kernels, compiled or loaded once here
 
     import gc
@@ -482,12 +489,13 @@ def main(argv: list[str] | None = None) -> None:
     group.add_argument("--discover", metavar="PLUGIN")
     group.add_argument("--zygote", action="store_true")
     ap.add_argument("--plugins", default="", help="comma-separated entry point names the zygote loads")
+    ap.add_argument("--cpu", type=int, default=None, help="the CPU the zygote and its children run on")
     args = ap.parse_args(argv)
     sock = socket.socket(fileno=args.fd)
     if args.discover is not None:
         discover(args.discover, sock)
     else:
-        zygote([p for p in args.plugins.split(",") if p], sock)
+        zygote([p for p in args.plugins.split(",") if p], sock, args.cpu)
 
 
 if __name__ == "__main__":

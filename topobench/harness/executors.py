@@ -29,7 +29,8 @@ progress bars count trials and an interrupted run loses only what was in
 flight.
 
 ``local``: ``workers`` threads in this process, each refereeing one trial at a
-time (default: one per core), sharing one :class:`ContestantPool`.
+time (default: one per core), sharing one :class:`ContestantPool` that pins
+each thread and its contestants to a CPU of their own.
 
 ``dask``: ``client.submit(..., pure=False)`` per batch on a ``distributed``
 cluster — the scheduler at ``scheduler`` or, without one, a ``LocalCluster``
@@ -274,7 +275,7 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
               contestants: ContestantPool | None = None, batch: int = BATCH) -> Iterator[tuple[Task, Outcome]]:
     """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
     own = contestants is None
-    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers)
+    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers, pin=True)
     stop = threading.Event()
     work = _Work(batches(tasks, batch), stop)
     tries = dict.fromkeys((t.key for t in tasks), 1)

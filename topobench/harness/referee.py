@@ -460,14 +460,15 @@ class RemoteManager:
 class Zygote:
     """One sandboxed contestant interpreter with a fixed set of plugins loaded."""
 
-    def __init__(self, plugins: tuple[str, ...], sandbox: str, memory_mb: int) -> None:
+    def __init__(self, plugins: tuple[str, ...], sandbox: str, memory_mb: int, cpu: int | None = None) -> None:
         from .sandbox import SandboxSpec, launch
 
         self.plugins = plugins
         self.folder = tempfile.mkdtemp(prefix="topobench-contestant-")
         self.out_path = os.path.join(self.folder, "output")
         self.ctl, theirs = wire.socketpair()
-        argv = contestant_argv("--zygote", "--fd", str(theirs.fileno()), "--plugins", ",".join(plugins))
+        argv = contestant_argv("--zygote", "--fd", str(theirs.fileno()), "--plugins", ",".join(plugins),
+                               *(["--cpu", str(cpu)] if cpu is not None else []))
         try:
             self.box = launch(argv, SandboxSpec(mode=sandbox, memory_mb=memory_mb + ZYGOTE_OVERHEAD_MB),
                               env=contestant_env(), pass_fds=(theirs.fileno(),), output_path=self.out_path)
@@ -658,21 +659,59 @@ class Zygote:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
+NO_PIN_ENV = "TOPOBENCH_NO_PIN"  #: set: never pin referee threads and contestants to CPUs
+
+
+def pin_cpus() -> list[int]:
+    """The CPUs pinned slots take in turn: those this process may run on; none where
+    threads cannot be pinned or ``$TOPOBENCH_NO_PIN`` is set."""
+    if os.environ.get(NO_PIN_ENV) is not None or not hasattr(os, "sched_setaffinity"):
+        return []
+    return sorted(os.sched_getaffinity(0))
+
+
 class ContestantPool:
     """Zygotes per executor slot (thread) and plugin set, started on first use,
-    replaced when one has died, closed together at the end."""
+    replaced when one has died, closed together at the end.
 
-    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048, concurrent: int = 1) -> None:
+    ``pin``: each slot's thread and its zygotes (so the children that run its
+    trials) share one CPU, the slots taking the CPUs this process may use in
+    turn (unless ``$TOPOBENCH_NO_PIN`` is set, or the system cannot pin).  A
+    trial's two sides take turns — one computes while the other waits — so
+    they never compete for that CPU, and each wake-up of the other side is
+    then a switch on the same CPU (a few microseconds) instead of waking an
+    idle one (measured here: 4.5 us against 167 us per socket round trip,
+    most of a cheap step's cost).  Neither side spins then.
+    """
+
+    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048, concurrent: int = 1, pin: bool = False) -> None:
         """``concurrent``: how many trials may run at once through this pool
         (it decides whether the two sides spin while they wait, :func:`wire.spin_window`)."""
         from .sandbox import resolve
 
         self.sandbox = resolve(sandbox)
         self.memory_mb = memory_mb
-        self.spin_s = wire.spin_window(concurrent)
+        self.cpus = pin_cpus() if pin else []
+        self.spin_s = 0.0 if self.cpus else wire.spin_window(concurrent)
         self._local = threading.local()
         self._all: list[Zygote] = []
         self._lock = threading.Lock()
+        self._slots = 0
+
+    def _cpu(self) -> int | None:
+        """This slot's CPU, the calling thread pinned to it on first use (None: not pinning)."""
+        if not self.cpus:
+            return None
+        cpu: int | None = getattr(self._local, "cpu", None)
+        if cpu is None:
+            with self._lock:
+                cpu, self._slots = self.cpus[self._slots % len(self.cpus)], self._slots + 1
+            try:
+                os.sched_setaffinity(0, {cpu})  # Linux: 0 is the calling thread, not the process
+            except OSError:
+                pass
+            self._local.cpu = cpu
+        return cpu
 
     def zygote(self, plugins: tuple[str, ...]) -> Zygote:
         slot: OrderedDict[tuple[str, ...], Zygote] = getattr(self._local, "slot", None) or OrderedDict()
@@ -682,7 +721,7 @@ class ContestantPool:
             z.close()
             z = None
         if z is None:
-            z = Zygote(plugins, self.sandbox, self.memory_mb)
+            z = Zygote(plugins, self.sandbox, self.memory_mb, self._cpu())
             with self._lock:
                 self._all.append(z)
             slot[plugins] = z
