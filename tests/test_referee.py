@@ -207,7 +207,7 @@ ATTACK = textwrap.dedent('''
             super().reset(seed)
             plan = dict(x.split(":") for x in os.environ.get("ATTACK_CRASH", "").split(",") if x)
             self.how = plan.get(str(seed))
-            self.litter = any(b"sleep\0313376" in open(f"/proc/{p}/cmdline", "rb").read()
+            self.litter = any(b"sleep\\x00313376" in open(f"/proc/{p}/cmdline", "rb").read()
                               for p in os.listdir("/proc") if p.isdigit() and os.path.exists(f"/proc/{p}/cmdline"))
 
         def act(self, observation, belief):
