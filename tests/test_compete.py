@@ -170,6 +170,57 @@ def test_local_and_dask_give_identical_records(tmp_path):
     assert len(ResultsStore(a)) == 12
 
 
+def _plan_tasks(tmp_path):
+    from topobench.competitions import load_competition
+    from topobench.harness.catalog import discover
+    from topobench.harness.plan import plan
+
+    comp = _competition(tmp_path / "c.json", [
+        {**SMALL[0], "entries": ["bft", "lbe"]},
+        {"name": "managers", "suites": [{"suite": "ci-tiny", "worlds": 3}], "strategy": "lbe", "stop": "cover:5000",
+         "entries": ["hma", "dst"]}])
+    return plan(load_competition(str(comp)), discover(plugins=False))
+
+
+def test_batches_take_consecutive_trials_of_one_entry_in_plan_order(tmp_path):
+    from topobench.competitions import Task
+    from topobench.harness.executors import batch_key, batches
+
+    tasks = _plan_tasks(tmp_path)  # strategies: 12 worlds x bft, lbe; managers: 3 worlds x hma, dst
+    got = batches(tasks, 5)
+    assert sorted(t.key for b in got for t in b) == sorted(t.key for t in tasks)  # each trial once
+    assert all(len({batch_key(t) for t in b}) == 1 and len(b) <= 5 for b in got)
+    order = {t.key: i for i, t in enumerate(tasks)}
+    assert all([order[t.key] for t in b] == sorted(order[t.key] for t in b) for b in got)
+    assert [order[b[0].key] for b in got] == sorted(order[b[0].key] for b in got)
+    lbe = [b for b in got if b[0].spec.strategy == "lbe" and b[0].ident["track"] == "strategies"]
+    assert [len(b) for b in lbe] == [5, 5, 2]  # filled in turn, the last one what is left
+    assert batches(tasks, 5) == got and batches(tasks, 1) == [[t] for t in tasks]
+    kind = Task(key="k" * 64, ident={}, spec=tasks[0].spec, kind="topobench.reproduce.kinds:table1")
+    assert [len(b) for b in batches([kind, kind], 5)] == [1, 1]  # trusted trial kinds run alone
+
+
+def test_an_idle_worker_takes_the_back_of_a_running_batch(tmp_path, monkeypatch):
+    """One batch of slow trials and two workers: both run some of them, each once."""
+    import threading
+
+    import topobench.harness.executors as ex
+    from topobench.harness.isolation import Limits
+
+    tasks = [t for t in _plan_tasks(tmp_path) if t.spec.strategy == "lbe" and t.ident["track"] == "strategies"]
+    ran: dict[str, int] = {}
+
+    def slow(task, *args):
+        time.sleep(0.1)
+        ran[task.key] = threading.get_ident()
+        return {"status": "ok"}
+
+    monkeypatch.setattr(ex, "run_one", slow)
+    done = [t.key for t, _ in ex.run_tasks("local", tasks, Limits(sandbox="process"), 2, batch=len(tasks))]
+    assert sorted(done) == sorted(t.key for t in tasks) and len(ran) == len(tasks)
+    assert len(set(ran.values())) == 2
+
+
 def test_compete_on_a_pipe_is_readable(tmp_path):
     comp = _competition(tmp_path / "c.json", [{"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3}],
                                                "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:3000",
