@@ -151,7 +151,7 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
                   f"running {len(todo)} on {executor} (limits {comp.time_limit_s:g} s, {comp.memory_mb} MB per trial)")
     failed = 0
     recordings = record.upfront(todo) if record else {}
-    with ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers or default_workers(), pin=True) as boxes:
+    with ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers or default_workers()) as boxes:
         if todo:
             failed = run_with_progress(todo, store, limits, console, executor, workers, scheduler, recordings, reg,
                                        boxes, batch)

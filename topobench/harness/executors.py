@@ -28,9 +28,11 @@ Results still come back one trial at a time, in the order they finish, so
 progress bars count trials and an interrupted run loses only what was in
 flight.
 
-``local``: ``workers`` threads in this process, each refereeing one trial at a
-time (default: one per core), sharing one :class:`ContestantPool` that pins
-each thread and its contestants to a CPU of their own.
+``local``: ``workers`` referee processes (default: one per core), each
+refereeing one trial at a time against contestants from its own
+:class:`ContestantPool`, pinned with them to a CPU of its own
+(:class:`RefereeProcess` says why), and fed one trial at a time by a thread
+here.
 
 ``dask``: ``client.submit(..., pure=False)`` per batch on a ``distributed``
 cluster — the scheduler at ``scheduler`` or, without one, a ``LocalCluster``
@@ -114,14 +116,16 @@ def batches(tasks: Sequence[Task], size: int) -> list[list[Task]]:
     return out
 
 
-def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool | None, reg: Any = None,
-            batch: Batch | None = None) -> dict[str, Any]:
+def run_one(task: Task, limits: Limits, record: Record, pool: "ContestantPool | RefereeProcess | None",
+            reg: Any = None, batch: Batch | None = None) -> dict[str, Any]:
     """One task's result payload: a trial kind in the trusted forkserver, a plain
     trial refereed against a contestant from ``pool`` (on ``batch``'s child when it
-    may).  An option the contestant refuses becomes the entry's ``error``; an
-    infrastructure failure propagates."""
+    may) — here, or in a :class:`RefereeProcess`.  An option the contestant
+    refuses becomes the entry's ``error``; an infrastructure failure propagates."""
     if task.kind is not None:
         return run_isolated(task.spec, limits, record, task.kind)
+    if isinstance(pool, RefereeProcess):
+        return pool.run(task, record, batch)
     from ..errors import OptionError
     from ..protocols import TrialResult
     from .referee import referee_trial
@@ -138,8 +142,8 @@ def run_one(task: Task, limits: Limits, record: Record, pool: ContestantPool | N
         return {**TrialResult(status="error", reason=str(exc)).model_dump(mode="json"), "peak_rss": None}
 
 
-def run_batch(tasks: Iterable[Task], limits: Limits, records: dict[str, Record], pool: ContestantPool | None,
-              reg: Any = None) -> Iterator[tuple[Task, Outcome]]:
+def run_batch(tasks: Iterable[Task], limits: Limits, records: dict[str, Record],
+              pool: "ContestantPool | RefereeProcess | None", reg: Any = None) -> Iterator[tuple[Task, Outcome]]:
     """Each of ``tasks`` (taken one at a time, so the iterable may grow or shrink
     meanwhile) run as one batch: its result, or the infrastructure failure that
     stopped it — the batch goes on either way."""
@@ -150,6 +154,109 @@ def run_batch(tasks: Iterable[Task], limits: Limits, records: dict[str, Record],
             except InfrastructureError as exc:
                 outcome = exc
             yield task, outcome
+
+
+class RefereeProcess:
+    """A local worker's referee in a process of its own, forked from the trusted
+    forkserver (:mod:`.isolation`: it never imports a plugin), with its own
+    contestant pool, pinned with its contestants to one CPU (``cpu``).
+
+    Why a process and not a thread of this one: two referee threads of one
+    process take turns holding the GIL, and each hand-over wakes the other
+    thread on its CPU — the very wake-up that pinning a trial's two sides to one
+    CPU avoids (measured here: 57 us per step for one pinned trial alone, 136 us
+    for each of two at once in threads).  Tasks go one at a time, so retries,
+    batches and the tail's stealing stay with the caller.  Started when its first
+    trial comes; a process that dies is an infrastructure failure of the trial it
+    ran (``worker-lost``) and is started anew for the next.
+    """
+
+    def __init__(self, limits: Limits, reg: Any, cpu: int | None, concurrent: int) -> None:
+        self._args = (limits, reg, cpu, concurrent)
+        self._conn: Any = None
+        self._proc: Any = None
+        self.described: dict[str, Any] | None = None  #: its pool's sandbox provenance, once a trial ran
+
+    def _start(self) -> None:
+        from .isolation import _context
+
+        ctx = _context()
+        self._conn, theirs = ctx.Pipe()
+        self._proc = ctx.Process(target=_referee_process, args=(theirs, *self._args), daemon=True)
+        self._proc.start()
+        theirs.close()
+
+    def run(self, task: Task, record: Record, batch: Batch | None) -> dict[str, Any]:
+        """The task's payload, refereed there (within ``batch`` as its children allow)."""
+        if self._proc is None or not self._proc.is_alive():
+            self.close()
+            self._start()
+        try:
+            self._conn.send((task.model_dump_json(), record, batch.serial if batch is not None else None))
+            kind, value, self.described = self._conn.recv()
+        except (EOFError, OSError):
+            self._proc.join(1)
+            code = self._proc.exitcode
+            self.close()
+            raise InfrastructureError("worker-lost", f"the referee process died (exit code {code})") from None
+        if kind == "infrastructure":
+            raise value
+        if kind == "raised":
+            raise RuntimeError(f"the referee process failed: {value}")
+        return value
+
+    def close(self) -> None:
+        conn, proc, self._conn, self._proc = self._conn, self._proc, None, None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+            conn.close()
+        if proc is not None:
+            proc.join(30)  # it ends its batch and its sandboxes first
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+
+def _referee_process(conn: Any, limits: Limits, reg: Any, cpu: int | None, concurrent: int) -> None:
+    """A :class:`RefereeProcess`: answer each ``(task, record, batch serial)`` with
+    ``(kind, payload or error, sandbox provenance)`` until ``None`` or the caller's end."""
+    import traceback
+
+    from .isolation import preload_failure
+
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})  # this process's only thread; the sandbox watchers inherit it
+    failure = preload_failure()
+    pool = ContestantPool(limits.sandbox, limits.memory_mb, concurrent, cpus=[cpu] if cpu is not None else None)
+    batch, serial = Batch(), None
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                return
+            if msg is None:
+                return
+            task_json, record, for_batch = msg
+            if for_batch != serial:
+                batch.close()
+                batch, serial = Batch(), for_batch
+            reply: tuple[str, Any]
+            try:
+                if failure is not None:
+                    raise InfrastructureError("preload", f"the trial server could not preload topobench: {failure}")
+                reply = ("ok", run_one(Task.model_validate_json(task_json), limits, record, pool, reg, batch))
+            except InfrastructureError as exc:
+                reply = ("infrastructure", exc)
+            except BaseException:  # noqa: BLE001 - a bug: the caller raises it
+                reply = ("raised", traceback.format_exc(limit=-3))
+            conn.send((*reply, pool.describe()))
+    finally:
+        batch.close()
+        pool.close()
 
 
 _WORKER: dict[str, Any] = {}
@@ -273,20 +380,25 @@ class _Work:
 
 def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None,
               contestants: ContestantPool | None = None, batch: int = BATCH) -> Iterator[tuple[Task, Outcome]]:
-    """``contestants``: a pool the caller keeps (and closes); by default one for this run."""
-    own = contestants is None
-    boxes = contestants or ContestantPool(limits.sandbox, limits.memory_mb, concurrent=workers, pin=True)
+    """``workers`` threads here, each feeding its own :class:`RefereeProcess` (pinned
+    to the CPUs :func:`~.referee.pin_cpus` gives, in turn); ``contestants``, a pool
+    the caller keeps, learns the sandboxes' provenance (:meth:`ContestantPool.describe`)."""
+    from .referee import pin_cpus
+
     stop = threading.Event()
     work = _Work(batches(tasks, batch), stop)
     tries = dict.fromkeys((t.key for t in tasks), 1)
+    cpus = pin_cpus()
+    n = max(1, workers)
+    referees = [RefereeProcess(limits, reg, cpus[i % len(cpus)] if cpus else None, n) for i in range(n)]
     #: a result, a worker's unexpected exception, or None when a worker has finished
     finished: queue.SimpleQueue[tuple[Task, Outcome] | BaseException | None] = queue.SimpleQueue()
 
-    def worker() -> None:
+    def worker(referee: RefereeProcess) -> None:
         try:
             while (todo := work.take()) is not None:
                 try:
-                    for task, outcome in run_batch(todo, limits, records, boxes, reg):
+                    for task, outcome in run_batch(todo, limits, records, referee, reg):
                         if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
                             tries[task.key] += 1
                             todo.put_back(task)  # run again next, on a fresh child
@@ -297,28 +409,26 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
             finished.put(exc)
         finally:
+            referee.close()
+            if contestants is not None and referee.described is not None:
+                contestants.remember(referee.described)
             finished.put(None)
 
-    n = max(1, workers)
-    try:
-        with ThreadPoolExecutor(max_workers=n) as pool:
-            for _ in range(n):
-                pool.submit(worker)
-            try:
-                running = n
-                while running:
-                    item = finished.get()
-                    if item is None:
-                        running -= 1
-                    elif isinstance(item, BaseException):
-                        raise item
-                    else:
-                        yield item
-            finally:
-                stop.set()  # workers start nothing more; the trials in flight finish
-    finally:
-        if own:
-            boxes.close()
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        for referee in referees:
+            pool.submit(worker, referee)
+        try:
+            running = n
+            while running:
+                item = finished.get()
+                if item is None:
+                    running -= 1
+                elif isinstance(item, BaseException):
+                    raise item
+                else:
+                    yield item
+        finally:
+            stop.set()  # workers start nothing more; the trials in flight finish
 
 
 def run_dask(tasks: Sequence[Task], limits: Limits, workers: int, scheduler: str | None,

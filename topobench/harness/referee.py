@@ -58,6 +58,7 @@ never a result.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import shutil
@@ -663,8 +664,8 @@ NO_PIN_ENV = "TOPOBENCH_NO_PIN"  #: set: never pin referee threads and contestan
 
 
 def pin_cpus() -> list[int]:
-    """The CPUs pinned slots take in turn: those this process may run on; none where
-    threads cannot be pinned or ``$TOPOBENCH_NO_PIN`` is set."""
+    """The CPUs to pin referees and their contestants to, in turn: those this process
+    may run on; none where that cannot be done or ``$TOPOBENCH_NO_PIN`` is set."""
     if os.environ.get(NO_PIN_ENV) is not None or not hasattr(os, "sched_setaffinity"):
         return []
     return sorted(os.sched_getaffinity(0))
@@ -674,29 +675,30 @@ class ContestantPool:
     """Zygotes per executor slot (thread) and plugin set, started on first use,
     replaced when one has died, closed together at the end.
 
-    ``pin``: each slot's thread and its zygotes (so the children that run its
-    trials) share one CPU, the slots taking the CPUs this process may use in
-    turn (unless ``$TOPOBENCH_NO_PIN`` is set, or the system cannot pin).  A
-    trial's two sides take turns — one computes while the other waits — so
-    they never compete for that CPU, and each wake-up of the other side is
-    then a switch on the same CPU (a few microseconds) instead of waking an
-    idle one (measured here: 4.5 us against 167 us per socket round trip,
-    most of a cheap step's cost).  Neither side spins then.
+    ``cpus``: each slot's thread and its zygotes (so the children that run its
+    trials) share one CPU, the slots taking these CPUs in turn.  A trial's two
+    sides take turns — one computes while the other waits — so they never
+    compete for that CPU, and each wake-up of the other side is then a switch on
+    the same CPU (a few microseconds) instead of waking an idle one (measured
+    here: 4.5 us against 167 us per socket round trip, most of a cheap step's
+    cost).  Neither side spins then.  :func:`pin_cpus` gives the CPUs to use.
     """
 
-    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048, concurrent: int = 1, pin: bool = False) -> None:
+    def __init__(self, sandbox: str = "auto", memory_mb: int = 2048, concurrent: int = 1,
+                 cpus: list[int] | None = None) -> None:
         """``concurrent``: how many trials may run at once through this pool
         (it decides whether the two sides spin while they wait, :func:`wire.spin_window`)."""
         from .sandbox import resolve
 
         self.sandbox = resolve(sandbox)
         self.memory_mb = memory_mb
-        self.cpus = pin_cpus() if pin else []
+        self.cpus = list(cpus or [])
         self.spin_s = 0.0 if self.cpus else wire.spin_window(concurrent)
         self._local = threading.local()
         self._all: list[Zygote] = []
         self._lock = threading.Lock()
         self._slots = 0
+        self._described: dict[str, Any] | None = None
 
     def _cpu(self) -> int | None:
         """This slot's CPU, the calling thread pinned to it on first use (None: not pinning)."""
@@ -732,9 +734,17 @@ class ContestantPool:
         return z
 
     def describe(self) -> dict[str, Any]:
+        """The provenance of its sandboxes (or of those a referee process reported, :meth:`remember`)."""
         with self._lock:
             box = next((z.box for z in self._all if z.box is not None), None)
-        return box.describe() if box is not None else {"mode": self.sandbox}
+        if box is not None:
+            return box.describe()
+        return dict(self._described) if self._described is not None else {"mode": self.sandbox}
+
+    def remember(self, described: dict[str, Any]) -> None:
+        """Keep the provenance a pool in another process reported, for :meth:`describe`."""
+        if "tool" in described or self._described is None:
+            self._described = described
 
     def close(self) -> None:
         with self._lock:
@@ -886,7 +896,10 @@ class Batch:
     from ``reset(seed)``.
     """
 
+    _serials = itertools.count()
+
     def __init__(self) -> None:
+        self.serial = next(Batch._serials)  #: tells this batch from the next (for a referee in another process)
         self._zygote: Zygote | None = None
         self._last: Contestant | None = None  # the connection of a child that may run the next trial
         self._plugins: tuple[str, ...] = ()
