@@ -326,6 +326,8 @@ class _Pending:
         self._todo = deque(tasks)
         self._stop = stop
         self._lock = threading.Lock()
+        #: the plugins its contestants load: a worker that has their zygote saves starting one
+        self.plugins = _plugins(self._todo[0]) if self._todo else None
 
     def __len__(self) -> int:
         return len(self._todo)
@@ -349,28 +351,51 @@ class _Pending:
             return [self._todo.pop() for _ in range(n)][::-1]
 
 
+def _plugins(task: Task) -> tuple[str, ...] | None:
+    return None if task.kind is not None else tuple(sorted(task.plugins))
+
+
 class _Work:
-    """The batches of a local run for its worker threads: the next one in order, or,
-    once none is left, the back half of the fullest running one."""
+    """The batches of a local run for its worker threads.
+
+    A worker takes the first batch left whose plugins it has a zygote for, else
+    the first whose plugins no worker has, else the first (starting a zygote
+    costs about a second, as much as dozens of short trials); once none is
+    left, the back half of the fullest running batch, one of its own plugins if
+    any runs.
+    """
 
     def __init__(self, batches: list[list[Task]], stop: threading.Event) -> None:
-        self._queue = deque(_Pending(b, stop) for b in batches)
+        self._queue = [_Pending(b, stop) for b in batches]
         self._running: list[_Pending] = []
         self._stop = stop
         self._lock = threading.Lock()
+        self._held: list[set[tuple[str, ...] | None]] = []  # each worker's plugin sets
 
-    def take(self) -> _Pending | None:
+    def worker(self) -> set[tuple[str, ...] | None]:
+        """A new worker's record of the plugin sets it has zygotes for."""
+        have: set[tuple[str, ...] | None] = set()
+        with self._lock:
+            self._held.append(have)
+        return have
+
+    def take(self, have: set[tuple[str, ...] | None]) -> _Pending | None:
         with self._lock:
             if self._stop.is_set():
                 return None
             if self._queue:
-                todo = self._queue.popleft()
+                anyone = set().union(*self._held)
+                i = next((i for i, b in enumerate(self._queue) if b.plugins in have),
+                         next((i for i, b in enumerate(self._queue) if b.plugins not in anyone), 0))
+                todo = self._queue.pop(i)
             else:
-                fullest = max(self._running, key=len, default=None)
-                if fullest is None or not len(fullest):
+                left = [b for b in self._running if len(b)]
+                fullest = max(left, key=lambda b: (b.plugins in have, len(b)), default=None)
+                if fullest is None:
                     return None
                 todo = _Pending(fullest.split(), self._stop)
             self._running.append(todo)
+            have.add(todo.plugins)
             return todo
 
     def done(self, todo: _Pending) -> None:
@@ -395,8 +420,9 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
     finished: queue.SimpleQueue[tuple[Task, Outcome] | BaseException | None] = queue.SimpleQueue()
 
     def worker(referee: RefereeProcess) -> None:
+        have = work.worker()
         try:
-            while (todo := work.take()) is not None:
+            while (todo := work.take(have)) is not None:
                 try:
                     for task, outcome in run_batch(todo, limits, records, referee, reg):
                         if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
