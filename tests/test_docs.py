@@ -297,7 +297,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
     from topobench.check import STEP_TIMEOUT
     from topobench.competitions import MAX_REPEATS
     from topobench.competitions.validate import MAX_TRIALS
-    from topobench.harness import catalog, sandbox
+    from topobench.harness import catalog, executors, sandbox
     from topobench.intervals import clopper_pearson
     from topobench.mapping.managers import MAX_RECOVER_N, HMAOptions
     from topobench.protocols import FeatureSettings
@@ -401,6 +401,12 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (contrib, "Exit status 0 means pass", lambda: _asserted_in(
             "tests/test_plugins.py::test_check_passes_the_builtins", "r.code == 0")),
         (contrib, "(HMA, N = 100)", lambda: hma_n),
+        (readme, "runs up to 16 trials of one entry in a row", lambda: executors.BATCH == 16
+         and "(default 16 locally" in inspect.signature(cli.compete).parameters["batch"].default.help),
+        (readme, "8 per task on Dask", lambda: executors.DASK_BATCH == 8
+         and ", 8 on Dask;" in inspect.signature(cli.compete).parameters["batch"].default.help),
+        (readme, "wall time under 0.2.0, built in its own worktree",
+         lambda: 'BASELINE_VERSION = "0.2.0"' in (ROOT / "benchmarks" / "compete.py").read_text()),
     ]
 
 
