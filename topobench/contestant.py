@@ -271,7 +271,10 @@ class _Footprint:
         self.slack = RETIRE_GROWTH_MB * 2**20
         self.vm0 = _vm_size()
         self.rss0 = _status_bytes("VmRSS") or 0
+        inherited = resource.getrlimit(resource.RLIMIT_AS)[1]  # the sandbox's cap per process: never above it
         self.hard = self.vm0 + self.budget + self.slack
+        if inherited != resource.RLIM_INFINITY:
+            self.hard = min(self.hard, inherited)
         self._cap(self.vm0)
         self.resets = reset_peak_rss()
 
@@ -358,8 +361,11 @@ class _Session:
             self.final(False)
 
     def final(self, with_ranked: bool) -> None:
-        sys.stdout.flush()  # the trial's output is all in the file before the referee reads its tail
-        sys.stderr.flush()
+        for stream in (sys.stdout, sys.stderr):  # the trial's output is all in the file before its tail is read
+            try:
+                stream.flush()
+            except Exception:  # noqa: BLE001 - a plugin may have replaced the stream
+                pass
         doc: dict[str, Any] = {"stats": _stats(self.manager, self.clocks)}
         if with_ranked:
             try:

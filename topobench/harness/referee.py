@@ -665,7 +665,7 @@ class Zygote:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
-NO_PIN_ENV = "TOPOBENCH_NO_PIN"  #: set: never pin referee threads and contestants to CPUs
+NO_PIN_ENV = "TOPOBENCH_NO_PIN"  #: set: never pin referees and their contestants to CPUs
 
 
 def pin_cpus() -> list[int]:
