@@ -145,9 +145,14 @@ def zygote(plugins: list[str], ctl: socket.socket, cpu: int | None = None) -> No
             os.sched_setaffinity(0, {cpu})
         except (AttributeError, OSError):
             pass
-    from .harness import warm  # noqa: F401 - the built-in kernels, compiled or loaded once here
-
     import gc
+
+    from .harness import kernels
+
+    try:
+        kernels.warm()  # the built-in kernels, compiled or loaded once here for every child
+    except Exception:  # noqa: BLE001 - then each child loads what its trials use
+        pass
 
     reg = _registry(plugins)
     gc.collect()

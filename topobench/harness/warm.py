@@ -1,11 +1,11 @@
-"""Imported once by each trusted trial server and each contestant zygote before
-they fork trial processes.
+"""Imported once by each trusted trial server (the forkserver's preload) before
+it forks trial processes.
 
-Running one tiny trial here means every forked trial starts with the numba
-kernels already loaded, instead of paying ~0.2 s for them per trial.  Only the
-built-ins are loaded, and the process-wide registry is restricted to them: the
-forkserver of trusted trial kinds must never import a plugin (a zygote loads
-its one plugin afterwards, explicitly).
+Warming the numba kernels here (:func:`.kernels.warm`) means every forked trial
+starts with them already loaded, instead of paying ~0.2 s for them per trial,
+and the built-in suites are loaded once, not by each trial.  Only the built-ins
+are loaded, and the process-wide registry is restricted to them: the
+forkserver of trusted trial kinds must never import a plugin.
 
 Nothing here may raise: multiprocessing would swallow an ImportError and die
 of anything else, printing a traceback.  A failure is kept in :data:`FAILURE`
@@ -20,15 +20,10 @@ FAILURE: str | None = None
 
 
 def _warm() -> None:
-    from ..plugins import restrict_to_builtins
-    from ..protocols import TrialSpec
     from ..suites import builtin_suite_names, load_builtin_suite
-    from .trial import run_trial
+    from .kernels import warm
 
-    restrict_to_builtins()
-    run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", manager_options={"n": 4}, stop="steps:30"))
-    run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", stop="steps:30", features={"sigma": 4.0},
-                        manager_options={"n": 4, "use_features": True}))
+    warm()
     for name in builtin_suite_names():
         load_builtin_suite(name)
 
