@@ -108,13 +108,21 @@ def timed_compete(cli: list[str], label: str) -> tuple[float, int]:
     return wall, trials
 
 
-def versus_baseline(folder: Path) -> None:
-    """``compete standard`` wall time under 0.2.0 and under this tree, and their ratio (issue 15)."""
+def versus_baseline(folder: Path, rounds: int) -> None:
+    """``compete standard`` wall time under 0.2.0 and under this tree, and their ratio (issue 15).
+
+    The two alternate for ``rounds`` rounds and the best time of each is compared:
+    on a shared machine the least disturbed run is the closest to the tree's own cost."""
     old = baseline_tree(folder)
-    print(f"compete standard, each tree's own CLI, fresh results, default workers ({os.cpu_count()} CPUs):")
-    t_old, _ = timed_compete([str(old)], BASELINE_VERSION)
-    t_new, _ = timed_compete([sys.executable, "-m", "topobench"], "this")
-    print(f"this tree vs {BASELINE_VERSION}: {t_new / t_old:.2f}x the wall time (goal <= 0.5)")
+    print(f"compete standard, each tree's own CLI, fresh results, default workers ({os.cpu_count()} CPUs), "
+          f"{rounds} round(s):")
+    times: dict[str, list[float]] = {BASELINE_VERSION: [], "this": []}
+    for _ in range(rounds):
+        times[BASELINE_VERSION].append(timed_compete([str(old)], BASELINE_VERSION)[0])
+        times["this"].append(timed_compete([sys.executable, "-m", "topobench"], "this")[0])
+    best_old, best_new = min(times[BASELINE_VERSION]), min(times["this"])
+    print(f"best: {BASELINE_VERSION} {best_old:.1f} s, this tree {best_new:.1f} s; "
+          f"this tree vs {BASELINE_VERSION}: {best_new / best_old:.2f}x the wall time (goal <= 0.5)")
 
 
 def main() -> None:
@@ -122,10 +130,11 @@ def main() -> None:
     ap.add_argument("--limit", type=int, default=None, help="executors: only the first K trials of the plan")
     ap.add_argument("--baseline", type=Path, default=Path(tempfile.gettempdir()) / f"topobench-{BASELINE_VERSION}",
                     help=f"the {BASELINE_VERSION} tree (built there with its venv when missing)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating runs of each tree (the best counts)")
     ap.add_argument("--executors", action="store_true",
                     help="also time the local pool and Dask with 1 and 2 workers on the same trials")
     args = ap.parse_args()
-    versus_baseline(args.baseline)
+    versus_baseline(args.baseline, args.rounds)
     if args.executors:
         executors(args.limit)
 
