@@ -321,6 +321,7 @@ class _Session:
 
         self.sock, self.request, self.reg = sock, request, reg
         self.HALT, self.Observation, self.Belief, self.Strategy = HALT, Observation, Belief, Strategy
+        self.plain: dict[int, Any] = {}
         self.s_entry = reg.get("strategy", request["strategy"])
         self.m_entry = reg.get("manager", request["manager"])
         self.s_opts = self.s_entry.make_options(request["strategy_options"])
@@ -358,7 +359,14 @@ class _Session:
         self.belief = self.Belief(self.manager.ranked, lambda: self.manager.held)
 
     def obs(self, degree: int, features: tuple[float, ...] | None) -> Any:
-        return self.Observation.model_construct(degree=degree, features=features)
+        """The observation as the strategy and manager get it; one immutable object per
+        degree when there are no features (building one costs more than a cheap step's update)."""
+        if features is not None:
+            return self.Observation.model_construct(degree=degree, features=features)
+        obs = self.plain.get(degree)
+        if obs is None:
+            obs = self.plain[degree] = self.Observation.model_construct(degree=degree, features=None)
+        return obs
 
     def fail(self, who: str, exc: BaseException, final: bool = True) -> None:
         wire.send_blob(self.sock, _failure(who, exc))

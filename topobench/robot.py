@@ -22,6 +22,8 @@ from .worlds.world import World
 
 def check_action(action: object, degree: int) -> int:
     """Return ``action`` as an int, or raise naming the action and the degree."""
+    if type(action) is int and 0 <= action < degree:  # the common case, without the ABC check (twice a step)
+        return action
     if isinstance(action, bool) or not isinstance(action, numbers.Integral):
         raise InvalidActionError(f"invalid action {action!r}: not an int (degree {degree}, valid 0..{degree - 1})")
     r = int(action)
@@ -54,6 +56,8 @@ class Robot:
         self.vertex_cover_step: int | None = 0 if world.n == 1 else None
         self.trail: list[int] = [start]
         self.edge_trail: list[int] = []
+        #: without features a vertex is always observed alike: one immutable Observation per degree
+        self._plain: dict[int, Observation] = {}
 
     @property
     def edges_covered(self) -> int:
@@ -68,11 +72,15 @@ class Robot:
         return self.edge_cover_step is not None
 
     def observe(self) -> Observation:
-        feats = None
-        if self.world.feature_means is not None:
-            assert self._rng is not None
-            feats = tuple(float(x) for x in observe_features(self.world.feature_means[self.vertex], self._rng))
-        return Observation.model_construct(degree=self.world.degree(self.vertex), features=feats)
+        degree = self.world.degree(self.vertex)
+        if self.world.feature_means is None:
+            obs = self._plain.get(degree)
+            if obs is None:
+                obs = self._plain[degree] = Observation.model_construct(degree=degree, features=None)
+            return obs
+        assert self._rng is not None
+        feats = tuple(float(x) for x in observe_features(self.world.feature_means[self.vertex], self._rng))
+        return Observation.model_construct(degree=degree, features=feats)
 
     def move(self, action: object) -> Observation:
         """Take action ``r`` and return the observation at the arrival vertex."""
