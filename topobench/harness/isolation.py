@@ -72,6 +72,22 @@ def _context() -> Any:
     return _CTX
 
 
+def start_soon() -> None:
+    """Start the forkserver in the background: its preload (the kernels and the
+    built-in suites, about a second) then overlaps with what the caller does
+    meanwhile — plugin discovery, planning — instead of delaying the first
+    trial.  Nothing to do on failure: the first :func:`_context` tries again and
+    reports it."""
+    threading.Thread(target=_quietly_started, name="forkserver-start", daemon=True).start()
+
+
+def _quietly_started() -> None:
+    try:
+        _context()
+    except Exception:  # noqa: BLE001 - the caller's own start reports it
+        pass
+
+
 def _ensure_forkserver() -> None:
     """Start the forkserver, unless it runs, with ``PYTHONSAFEPATH=1`` in its
     environment (only there: this process's environment is restored at once).
