@@ -252,11 +252,21 @@ ATTACK = textwrap.dedent('''
             return super().act(observation, belief)
 
 
+    class Cpus(Honest):
+        """Halts after as many steps as there are CPUs it may run on."""
+
+        def act(self, observation, belief):
+            if self.tick() > len(os.sched_getaffinity(0)):
+                from topobench.protocols import HALT
+                return HALT
+            return super().act(observation, belief)
+
+
     @hookimpl
     def register_strategies(register):
         for name, cls in [("honest", Honest), ("peek", Peek), ("forger", Forger), ("scorer", Scorer),
                           ("killer", Killer), ("spawner", Spawner), ("bomber", Bomber), ("hog", Hog),
-                          ("spy", Spy), ("crasher", Crasher), ("stateful", Stateful)]:
+                          ("spy", Spy), ("crasher", Crasher), ("stateful", Stateful), ("cpus", Cpus)]:
             register(name, cls, description="attack " + name)
 ''')
 
@@ -471,6 +481,23 @@ def test_batched_trials_give_the_records_of_one_process_each_and_a_crash_takes_o
     assert [batched[(w, "stateful")]["steps"] for w in range(8)] == [want[(0, "honest")]["steps"]] + [0] * 7
     assert [alone[(w, "stateful")]["steps"] for w in range(8)] == [want[(w, "honest")]["steps"] for w in range(8)]
     assert _left_behind() == []
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="pinning to one CPU shows only with two")
+def test_local_contestants_share_one_cpu_with_their_referee_unless_told_not_to(tmp_path, site):
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps({"name": "cpus", "version": "1", "description": "cpus", "seed": 5, "tracks": [
+        {"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 1}], "manager": "hma",
+         "manager_options": {"n": 5}, "stop": "steps:50", "entries": ["cpus"]}]}))
+    steps = {}
+    for label, extra in (("pinned", {}), ("free", {"TOPOBENCH_NO_PIN": "1"})):
+        res = tmp_path / f"{label}.jsonl"
+        r = run_cli("compete", str(comp), "--results", str(res), "--out", str(tmp_path / label),
+                    env={**_env(site, "attack"), **extra})
+        assert r.code == 0, r.err
+        [rec] = ResultsStore(res).values()
+        steps[label] = rec["result"]["steps"]
+    assert steps == {"pinned": 1, "free": len(os.sched_getaffinity(0))}
 
 
 def test_a_printing_plugin_leaves_run_json_parseable(site):
