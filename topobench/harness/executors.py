@@ -223,10 +223,12 @@ class RefereeProcess:
 def _referee_process(conn: Any, limits: Limits, reg: Any, cpu: int | None, concurrent: int) -> None:
     """A :class:`RefereeProcess`: answer each ``(task, record, batch serial)`` with
     ``(kind, payload or error, sandbox provenance)`` until ``None`` or the caller's end."""
+    import signal
     import traceback
 
     from .isolation import preload_failure
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the caller's: it stops starting trials and ends us
     if cpu is not None:
         os.sched_setaffinity(0, {cpu})  # this process's only thread; the sandbox watchers inherit it
     failure = preload_failure()
