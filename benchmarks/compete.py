@@ -1,18 +1,41 @@
-"""Competition throughput (issue 5): wall time of ``compete standard``, and the
-local pool vs Dask with 1 and 2 workers on the same trials.
+"""Competition wall time: ``compete standard`` under 0.2.0 and under this tree
+(issue 15), and, with ``--executors``, the local pool vs Dask with 1 and 2
+workers on the same trials (issue 5).
 
 Each configuration runs the whole standard competition into a fresh results
-file (nothing skipped).
+file (nothing skipped).  The 0.2.0 side is that version's own CLI, from a
+detached worktree of the commit that made it (with its own venv, built on
+first use in ``--baseline``, by default under the temporary folder); the two
+trees alternate for ``--rounds`` rounds and the best of each is compared.
+Run: ``python benchmarks/compete.py [--baseline DIR] [--rounds R] [--executors
+[--limit K]]``.
 
-The referee/contestant boundary (issue 13), measured in one sitting on the
-2 shared cores of the development machine (load average 10-18 from other
-work, so absolute times are inflated; the ratio is the figure):
-``topobench compete standard --workers 2`` from a cold start took 397.8 s
-before (trials forked from one forkserver with every plugin preloaded) and
-281.4 s after (refereed, each entry's contestant forked from its own zygote
-in a bubblewrap sandbox) — 0.71x, with all 454 results identical.  Prints trials per second and ratios measured in this
-one run.  Run: ``python benchmarks/compete.py [--limit K]`` (K: only the first
-K trials of the plan, for a quicker look).
+Issue 15, measured on the 2 shared cores of the development machine (bwrap
+sandbox, default 2 workers, 454 trials), each line one run of this script:
+
+* before (``main`` at 0f5d07f, quiet machine): 0.2.0 33.8 s, this tree 32.1 s,
+  0.95x.  Per trial: fork and greeting 14 ms, end 5 ms, the final blob 7 ms;
+  per step, a socket round trip between two idle CPUs (167 us against 4.5 us
+  on one CPU), so most of the time was neither side working.
+* batches of 16 and each worker thread pinned with its contestants to a CPU
+  (quiet): 0.2.0 31.3 s, this tree 22.8 s, 0.73x (a batch's next trial 1 ms
+  instead of 20).  Two referee threads then took turns on the GIL: 136 us per
+  step each against 57 us for one alone.
+* referees in processes of their own, zygotes that warm only the kernels
+  (1.35 -> 0.9 s to start), plugin-set affinity, cheaper steps (one
+  Observation per degree, check_action without the ABC check: 67 -> 38 us per
+  step) and the forkserver started during discovery, 3 rounds on a quiet
+  machine: 0.2.0 31.3 / 31.1 / 30.5 s, this tree 14.1 / 13.9 / 14.5 s —
+  0.45x (goal <= 0.5).  The same competition with ``--batch 1`` gives all 454
+  records identical (wall time and peak RSS aside; per-trial peak RSS within
+  3.5 MB).  With one CPU busy with other work, 0.2.0 suffers more (53.7 against
+  18.5 s, 0.35x): its two trial processes share the remaining CPU.
+
+Issue 13 (the referee/contestant boundary), one sitting under load average
+10-18 from other work: ``compete standard --workers 2`` from a cold start
+397.8 s before (trials forked from one forkserver with every plugin
+preloaded), 281.4 s after (refereed, each entry's contestant forked from its
+own zygote in a bubblewrap sandbox), 0.71x, all 454 results identical.
 """
 
 from __future__ import annotations
