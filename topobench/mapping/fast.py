@@ -825,8 +825,6 @@ class Store:
     :data:`CHUNK`) of degree up to ``dcap``, ``chunks`` chunks.
     """
 
-    FEATURES = ("cnt", "fsum", "fout", "lam", "plam", "theta")
-
     def __init__(self, rows: int, vcap: int, dcap: int, m: int, chunks: int) -> None:
         self.vcap, self.dcap, self.m = vcap, dcap, m
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
@@ -1051,13 +1049,8 @@ class FastEngine:
         self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
         self.peak_nbytes = max(self.peak_nbytes, self.store.nbytes())
         self.store.ip = ip
-        st = self.store
-        if compact:
-            ip[IP_CUR] = 0
-            st.slots[0, : len(held)] = np.arange(len(held))
-        else:
-            st.slots[0, : len(held)] = held
-            ip[IP_CUR] = 0
+        self.store.slots[0, : len(held)] = np.arange(len(held)) if compact else held  # compact: gathered in rank order
+        ip[IP_CUR] = 0
         ip[IP_NFREE] = nfree
 
     def _run(self, kernel: Any, *extra: np.ndarray, degree: int, status: int | None = None) -> None:
