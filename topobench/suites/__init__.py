@@ -82,6 +82,10 @@ def _builtin_recipes() -> dict[str, Recipe]:
     r["paper-20-1.2"] = Recipe("delaunay", 2000, _same(100, n=20, ratio=1.2))
     r["paper-40-1.2"] = Recipe("delaunay", 4000, _same(100, n=40, ratio=1.2))
     r["paper-50-1.2"] = Recipe("delaunay", 5000, _same(10, n=50, ratio=1.2))
+    # the scale competition's: beyond the paper's sizes, 100 worlds each (their own seeds, so
+    # paper-50-1.2 keeps its ten worlds and its hash)
+    r["scale-50-1.2"] = Recipe("delaunay", 15000, _same(100, n=50, ratio=1.2))
+    r["scale-100-1.2"] = Recipe("delaunay", 20000, _same(100, n=100, ratio=1.2))
     r["hard-cycle"] = Recipe("cycle", 7001, _each([{"n": 6 + i} for i in range(10)]))
     r["hard-prism"] = Recipe("prism", 7002, _each([{"k": 3 + i} for i in range(10)]))
     r["hard-ladder"] = Recipe("ladder", 7003, _each([{"k": 3 + i} for i in range(10)]))
