@@ -40,7 +40,7 @@ def test_compete_from_the_folder_holding_a_clone_named_topobench(tmp_path, execu
     assert (tmp_path / "topobench" / "topobench" / "__init__.py").is_file()
     comp = _competition(tmp_path)
     script = Path(sys.executable).parent / "topobench"  # the installed command, as a user runs it
-    proc = subprocess.run([str(script), "compete", str(comp), "--entry", "lbe", "--entry", "bft", "--executor",
+    proc = subprocess.run([str(script), "compete", str(comp), "--entry", "lbe", "--entry", "bft", "--only", "--executor",
                            executor, "--workers", "1", "--results", "r.jsonl", "--out", "board"], cwd=tmp_path,
                           env={**os.environ, **ENV}, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr

@@ -41,7 +41,7 @@ def test_a_cold_cache_is_compiled_once_and_said_once(tmp_path):
     env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"), "TOPOBENCH_PLUGINS": "randomwalk"}
     comp = tmp_path / "tiny.json"
     comp.write_text(json.dumps(TINY))
-    first = run_cli("compete", str(comp), "--entry", "lbe", "--workers", "2", "--results", str(tmp_path / "r.jsonl"),
+    first = run_cli("compete", str(comp), "--entry", "lbe", "--only", "--workers", "2", "--results", str(tmp_path / "r.jsonl"),
                     "--out", str(tmp_path / "board"), env=env)
     assert first.code == 0, first.err
     assert first.err.count(MESSAGE) == 1  # the parent compiles; the trial server and trials find the cache

@@ -28,7 +28,7 @@ def test_compete_writes_under_results_and_leaderboard_renders_the_last_one(tmp_p
     here = tmp_path / "work"
     here.mkdir()
     (here / "tiny.json").write_text(json.dumps(TINY))
-    r = run_cli("compete", "tiny.json", "--entry", "lbe", "--workers", "2", "--json", env=ENV, cwd=here)
+    r = run_cli("compete", "tiny.json", "--entry", "lbe", "--only", "--workers", "2", "--json", env=ENV, cwd=here)
     assert r.code == 0, r.err
     written = sorted(p.relative_to(here).as_posix() for p in here.rglob("*") if p.is_file())
     assert written == ["results/last-compete.json", "results/tiny.json", "results/tiny.jsonl",
@@ -41,7 +41,7 @@ def test_compete_writes_under_results_and_leaderboard_renders_the_last_one(tmp_p
     assert shown.json() == board
 
     # --out elsewhere: the note is still kept here, with an absolute path
-    r = run_cli("compete", "tiny.json", "--entry", "bft", "--workers", "2", "--out", str(tmp_path / "boards"),
+    r = run_cli("compete", "tiny.json", "--entry", "bft", "--only", "--workers", "2", "--out", str(tmp_path / "boards"),
                 "--results", str(tmp_path / "other.jsonl"), env=ENV, cwd=here)
     assert r.code == 0, r.err
     shown = run_cli("leaderboard", "--json", env=ENV, cwd=here)

@@ -518,8 +518,12 @@ def test_installing_a_package_enrols_nothing(tmp_path, site):
     assert {rec["entry"] for rec in ResultsStore(tmp_path / "r.jsonl").values()} == {"bft", "bfet", "lbe"}
     r = run_cli("compete", str(comp), "--results", str(tmp_path / "r2.jsonl"), "--out", str(tmp_path / "lb"),
                 "--entry", "honest", env=_env(site, "attack"))
-    assert r.code == 0, r.err
-    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r2.jsonl").values()} == {"honest"}
+    assert r.code == 0, r.err  # --entry adds the named entry beside the track's own, the baselines
+    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r2.jsonl").values()} == {"bft", "bfet", "lbe", "honest"}
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r4.jsonl"), "--out", str(tmp_path / "lb"),
+                "--entry", "honest", "--only", env=_env(site, "attack"))
+    assert r.code == 0, r.err  # --only: the named entry alone
+    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r4.jsonl").values()} == {"honest"}
     r = run_cli("compete", str(comp), "--results", str(tmp_path / "r3.jsonl"), "--entry", "nope",
                 env=_env(site, "attack"))
     assert r.code == 2 and "--entry 'nope' is not an installed strategy" in r.err

@@ -293,7 +293,9 @@ def compete(
     results: Optional[Path] = typer.Option(None, "--results", help="results file (default results/<name>.jsonl)"),
     out_dir: Path = typer.Option(Path("results"), "--out", help="where the leaderboard .json and .md go"),
     track: list[str] = typer.Option([], "--track", help="only these tracks (repeatable)"),
-    entry: list[str] = typer.Option([], "--entry", help="only these entries (repeatable)"),
+    entry: list[str] = typer.Option([], "--entry", help="also run these entries, beside each track's own "
+                                    "(repeatable)"),
+    only: bool = typer.Option(False, "--only", help="run the --entry entries alone, without the tracks' own"),
     force: bool = typer.Option(False, "--force", help="rerun trials already in the results file"),
     record: Optional[Path] = typer.Option(None, "--record", help="write rerun recordings (.rrd) into this folder"),
     record_only: str = typer.Option("failed", "--record-only", help="failed, sample:K or all"),
@@ -324,7 +326,8 @@ def compete(
 
     plan = RecordPlan.parse(record, record_only, record_top) if record is not None else None
     outcome = run_compete(comp, reg, res_path, out_dir, log, executor, workers, scheduler, force, track or None,
-                          entry or None, record=plan, all_installed=all_installed, sandbox=sandbox, batch=batch)
+                          entry or None, record=plan, all_installed=all_installed, sandbox=sandbox, batch=batch,
+                          only=only)
     if as_json:
         _emit_json(outcome.board)
     else:
@@ -422,6 +425,29 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
 
 results_app = typer.Typer(no_args_is_help=True, help="Look after results files.")
 app.add_typer(results_app, name="results")
+
+
+@results_app.command("export")
+def results_export(
+    results: Path = typer.Argument(..., help="a results file"),
+    fmt: str = typer.Option(..., "--format", help="csv or parquet (parquet needs pyarrow: pip install "
+                            "'topobench[data]')"),
+    out_file: Optional[Path] = typer.Option(None, "--out", help="the table's file (default: RESULTS with the "
+                                            "format's suffix)"),
+) -> None:
+    """Write a results file as a flat table: one row per trial, the same typed
+    columns for every record (the columns of `topobench.load_results`)."""
+    from .paths import check_output_file
+    from .results_table import FORMATS, export
+
+    if fmt not in FORMATS:
+        raise OptionError(f"--format {fmt!r}: use one of {', '.join(FORMATS)}")
+    target = out_file or results.with_suffix("." + fmt)
+    check_output_file(target, "--out")
+    if target.resolve() == results.resolve():
+        raise OptionError(f"--out {target}: that is the results file itself")
+    rows = export(results, target, fmt)
+    out.print(f"wrote {target} ({rows} rows)", markup=False)
 
 
 @results_app.command("repair")

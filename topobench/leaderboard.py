@@ -60,6 +60,7 @@ import numpy as np
 from rich.table import Table
 
 from . import __version__, intervals
+from .competitions import entry_name
 from .intervals import CONFIDENCE, METHODS
 
 RANK_BY = ("solved", "top_equivalent")
@@ -204,7 +205,7 @@ def _standing(rule: Rule, by_suite: dict[str, dict[tuple[str, str, str], list[tu
         mine = {s: next(r for r in rows[s] if (r["entry"], r["plugin"], r["version"]) == key) for s in present}
         top = [m["top_equivalent"] for m in mine.values()]
         out.append({
-            "entry": key[0], "plugin": key[1], "version": key[2], "description": descriptions.get(key[0]),
+            "entry": key[0], "plugin": key[1], "version": key[2], "description": _description(descriptions, key[0]),
             "suites": len(present), "trials": sum(m["trials"] for m in mine.values()),
             "score": score, "score_ci": ci.pair(), "methods": {"score": ci.method},
             "solved": statistics.fmean(m["solved"] for m in mine.values()),
@@ -225,6 +226,11 @@ def _canonical(rec: Mapping[str, Any]) -> tuple[Any, ...]:
     in the order they are grouped, so that order is fixed here, not by completion."""
     world = rec.get("world", rec["key"])
     return (rec["track"], rec["suite"], rec["entry"], isinstance(world, str), world, rec["key"])
+
+
+def _description(descriptions: Mapping[str, str], label: str) -> str | None:
+    """A row's description: its own, else its entry's (a grid variant ``lbe[p=0.9]`` is ``lbe``'s)."""
+    return descriptions.get(label) or descriptions.get(entry_name(label))
 
 
 def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
@@ -287,7 +293,7 @@ def build(records: Iterable[dict[str, Any]], meta: dict[str, Any] | None = None,
     return {"competition": name, "version": version, "rank_by": wanted, "environment": dict(meta or environment()),
             "plugins": dict(sorted(plugins.items())), "suites": dict(sorted(suites.items())),
             "descriptions": {e: descriptions[e] for e in sorted(descriptions or {})
-                             if any(r["entry"] == e for r in records)},
+                             if any(entry_name(r["entry"]) == e for r in records)},
             "rules": rules, "standings": standings, "tracks": dict(tracks)}
 
 
@@ -476,18 +482,19 @@ def _tables(doc: dict[str, Any], wide: bool) -> Iterable[tuple[str, str | None, 
 
 
 def _descriptions(doc: dict[str, Any], track: str) -> list[tuple[str, str]]:
-    names = sorted({r["entry"] for rows in doc["tracks"][track].values() for r in rows})
-    return [(n, doc["descriptions"][n]) for n in names if doc.get("descriptions", {}).get(n)]
+    names = sorted({entry_name(r["entry"]) for rows in doc["tracks"][track].values() for r in rows})
+    return [(n, d) for n in names if (d := _description(doc.get("descriptions", {}), n))]
 
 
 def _rich_table(cols: list[Column], rows: list[dict[str, Any]]) -> Table:
     from rich import box
+    from rich.text import Text
 
     t = Table(box=box.SIMPLE_HEAD, show_edge=False, pad_edge=False, collapse_padding=True)
     for c in cols:
         t.add_column(c.header, justify="right" if c.right else "left", overflow="fold")
-    for i, r in enumerate(rows, 1):
-        t.add_row(*(c.cell(i, r) for c in cols))
+    for i, r in enumerate(rows, 1):  # Text: a cell is data, never rich markup (lbe[p=0.9], a plugin's text)
+        t.add_row(*(Text(c.cell(i, r)) for c in cols))
     return t
 
 
@@ -540,7 +547,7 @@ def rich_tables(doc: dict[str, Any], wide: bool = False, width: int | None = Non
             g.add_column(no_wrap=True)
             g.add_column()
             for n, d in described:
-                g.add_row(n, d)
+                g.add_row(Text(n), Text(d))
             out += ["", g]
         out.append("")
     return out

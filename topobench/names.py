@@ -36,3 +36,29 @@ def _check(text: str) -> str:
 
 #: a pydantic string field holding such a name
 Name = Annotated[StrictStr, AfterValidator(_check)]
+
+#: what a row label may hold inside its brackets: ``k=v`` pairs of option names and
+#: scalar values (numbers, true/false/null, plain words) joined by ``,``
+_LABEL_OPTIONS = r"[A-Za-z0-9._=,+-]{1,200}"
+LABEL_PATTERN = rf"^[A-Za-z0-9][A-Za-z0-9._-]{{0,{MAX_NAME - 1}}}(\[{_LABEL_OPTIONS}\])?$"
+_LABEL = re.compile(LABEL_PATTERN)
+LABEL_RULE = (f"a name, optionally followed by [k=v,...] whose options and values hold only letters, digits, "
+              f"'.', '_', '+', '-' ({NAME_RULE} for the name)")
+
+
+def is_label(text: object) -> bool:
+    """A board row's label: an entry name, or ``name[k=v,...]`` for an entry run with options."""
+    return isinstance(text, str) and _LABEL.fullmatch(text) is not None
+
+
+def _check_label(text: str) -> str:
+    if not is_label(text):
+        from .errors import clip
+
+        raise ValueError(f"{clip(text)} is not an entry label (a label is {LABEL_RULE})")
+    return text
+
+
+#: a pydantic string field holding a row label (a name, or a name with its options); safe
+#: in a file name, since it names recordings
+Label = Annotated[StrictStr, AfterValidator(_check_label)]

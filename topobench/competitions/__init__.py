@@ -15,9 +15,18 @@ a smaller map explains exactly.  It changes no trial, so it is not part of a
 record's key.
 
 Entries are explicit: installing a package enrols nothing.  A track without
-``entries`` runs the built-in entries of its kind; ``compete --entry NAME``
-runs the named entries instead and ``--all-installed`` every installed one
-(the plugin author's local loop).
+``entries`` runs the built-in entries of its kind.  ``compete --entry NAME``
+adds the named entries to every track of their kind, beside the track's own
+(the baselines, so the board compares; those already in the results file are
+not rerun), and ``--only`` runs the named ones alone; ``--all-installed`` adds
+every installed one (the plugin author's local loop).
+
+**Options and grids.**  An entry is a name (its default options) or an object
+``{"name": "lbe", "options": {...}, "grid": {"p": [0.9, 0.99]}}``: one variant
+per combination of the grid's values (with ``options`` in each), each its own
+row, labelled ``lbe[p=0.9]`` (:func:`variant_label`: the options sorted by
+key).  A variant with no options is labelled by its bare name, so a plain
+entry keeps its record keys.
 
 **Public knowledge.**  A suite plan may declare ``"planar": true``: every world
 of the suite is planar (its rotation system has genus 0), which the suite's
@@ -35,23 +44,29 @@ seed of world ``i``, repeat ``k`` of suite ``s`` is drawn from
 
 from __future__ import annotations
 
+import itertools
+import json
 import zlib
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from collections.abc import Collection
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator,
+                      model_validator)
 
 from ..errors import OptionError
 from ..jsonio import first_error, parse_json, read_text
-from ..names import Name
+from ..names import LABEL_RULE, Name, is_label
 from ..protocols import MAX_SEED, FeatureSettings, TrialSpec
 from ..stop import parse_stop
 
 #: most seeds per world in one suite plan
 MAX_REPEATS = 1000
+#: most variants one grid entry expands to
+MAX_VARIANTS = 256
 #: longest per-trial time limit, in seconds (a day)
 MAX_TIME_LIMIT_S = 86_400.0
 #: largest per-trial memory limit, in MB (1 TiB)
@@ -83,6 +98,93 @@ def knowledge_options(options: dict[str, Any], plan: SuitePlan, option_names: Co
     return dict(options)
 
 
+def variant_label(name: str, options: dict[str, Any]) -> str:
+    """The row name of ``name`` run with ``options``: ``name`` alone when there are
+    none, else ``name[k=v,...]`` with the keys sorted and non-string values as JSON."""
+    if not options:
+        return name
+    parts = [f"{k}={v if isinstance(v, str) else json.dumps(v, separators=(',', ':'))}"
+             for k, v in sorted(options.items())]
+    return f"{name}[{','.join(parts)}]"
+
+
+def entry_name(label: str) -> str:
+    """The registered entry a row label names (``lbe[p=0.9]`` -> ``lbe``)."""
+    return label.split("[", 1)[0]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row of a track: an entry with the options it runs with."""
+
+    name: str
+    options_json: str = "{}"  #: the options as canonical JSON (hashable, immutable)
+
+    @staticmethod
+    def of(name: str, options: dict[str, Any] | None = None) -> "Variant":
+        return Variant(name, json.dumps(options or {}, sort_keys=True, separators=(",", ":")))
+
+    @property
+    def options(self) -> dict[str, Any]:
+        return json.loads(self.options_json)
+
+    @property
+    def label(self) -> str:
+        return variant_label(self.name, self.options)
+
+
+class EntrySpec(BaseModel):
+    """An entry with options, or with a grid of them (one variant per combination)."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: Name
+    options: dict[str, Any] = Field(default_factory=dict, description="options every variant runs with")
+    grid: dict[str, list[Any]] = Field(default_factory=dict, description="option -> the values to run, one "
+                                       "variant per combination (each its own row, e.g. lbe[p=0.9])")
+
+    @model_validator(mode="after")
+    def _grid(self) -> "EntrySpec":
+        for key, value in [*self.options.items(), *((k, v) for k, vs in self.grid.items() for v in vs)]:
+            if value is not None and not isinstance(value, (bool, int, float, str)):
+                raise ValueError(f"entry {self.name!r}: option {key!r} must be a number, true/false, null or a word "
+                                 f"in a competition file (it names the row), not {type(value).__name__}")
+        both = sorted(set(self.options) & set(self.grid))
+        if both:
+            raise ValueError(f"entry {self.name!r}: option {both[0]!r} is both fixed and in the grid")
+        count = 1
+        for key, values in self.grid.items():
+            if not values:
+                raise ValueError(f"entry {self.name!r}: the grid of {key!r} is empty")
+            canon = [json.dumps(v, sort_keys=True) for v in values]
+            if len(set(canon)) != len(canon):
+                raise ValueError(f"entry {self.name!r}: the grid of {key!r} lists a value twice")
+            count *= len(values)
+        if count > MAX_VARIANTS:
+            raise ValueError(f"entry {self.name!r}: its grid has {count} combinations, over {MAX_VARIANTS}")
+        for v in self.variants():
+            if not is_label(v.label):
+                raise ValueError(f"entry {self.name!r}: its row {v.label!r} is not a label ({LABEL_RULE})")
+        return self
+
+    def variants(self) -> list[Variant]:
+        keys = sorted(self.grid)
+        return [Variant.of(self.name, {**self.options, **dict(zip(keys, combo, strict=True))})
+                for combo in itertools.product(*(self.grid[k] for k in keys))]
+
+
+#: an ``entries`` item: a name, or an object (told apart by type, so a bad object's
+#: error is the object's own, not "Input should be a valid string")
+EntryItem = Annotated[
+    Annotated[Name, Tag("name")] | Annotated[EntrySpec, Tag("object")],
+    Discriminator(lambda v: "name" if isinstance(v, str) else "object"),
+]
+
+
+def variants_of(entry: str | EntrySpec) -> list[Variant]:
+    """The variants a track's ``entries`` item stands for."""
+    return [Variant.of(entry)] if isinstance(entry, str) else entry.variants()
+
+
 class Track(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: Literal["strategies", "managers", "halting"]
@@ -94,9 +196,10 @@ class Track(BaseModel):
     stop: str = "cover:20000"
     features: FeatureSettings | None = None
     exclude: list[Name] = Field(default_factory=list, description="entry names left out of this track")
-    entries: list[Name] | None = Field(None, description="the entries this track runs (strategies, or managers in "
-                                       "the managers track); null: the built-in ones, never an installed plugin "
-                                       "unless named here, by --entry or by --all-installed")
+    entries: list[EntryItem] | None = Field(
+        None, description="the entries this track runs (strategies, or managers in the managers track), each a name "
+        "or {name, options, grid}; null: the built-in ones, never an installed plugin unless named here, by --entry "
+        "or by --all-installed")
 
     @field_validator("stop")
     @classmethod
@@ -111,8 +214,12 @@ class Track(BaseModel):
     def _no_repeats(self) -> "Track":
         _unique([p.suite for p in self.suites], "suite")
         _unique(self.exclude, "excluded entry")
-        _unique(self.entries or [], "entry")
+        _unique([v.label for e in self.entries or [] for v in variants_of(e)], "entry")
         return self
+
+    def variants(self) -> list[Variant]:
+        """The rows the track's own ``entries`` list stands for, in its order."""
+        return [v for e in self.entries or [] for v in variants_of(e)]
 
 
 class Competition(BaseModel):
@@ -189,5 +296,5 @@ class Task(BaseModel):
     plugins: dict[str, str] = {}
 
 
-__all__ = ["Competition", "SuitePlan", "Task", "Track", "knowledge_options", "load_competition", "shipped_names",
-           "trial_seed"]
+__all__ = ["Competition", "EntrySpec", "SuitePlan", "Task", "Track", "Variant", "entry_name", "knowledge_options",
+           "load_competition", "shipped_names", "trial_seed", "variant_label", "variants_of"]

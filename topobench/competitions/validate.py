@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 from ..errors import OptionError, clip
 from ..options import build_options
-from . import Competition, SuitePlan, Track, knowledge_options
+from . import Competition, SuitePlan, Track, Variant, knowledge_options
 
 #: most trials one ``compete`` may plan (entries x worlds x repeats, summed over tracks)
 MAX_TRIALS = 1_000_000
@@ -100,29 +100,30 @@ def track_kind(track: Track) -> str:
 
 
 def resolve_entries(comp: Competition, catalog: EntryCatalog, entries: list[str] | None = None,
-                    all_installed: bool = False) -> dict[str, list[str]]:
-    """Track name -> the entry names it runs: ``entries`` (``--entry``) of the
-    track's kind when given, else every installed entry with ``all_installed``,
-    else the track's own ``entries`` list, else the built-in entries of its kind
-    — never a plugin nobody named.  Excluded names are left out; every excluded
-    or listed name must exist."""
+                    all_installed: bool = False, only: bool = False) -> dict[str, list[Variant]]:
+    """Track name -> the variants (rows) it runs.
+
+    The track's own: its ``entries`` list (grids expanded), else the built-in
+    entries of its kind — never a plugin nobody named.  ``entries``
+    (``--entry``) of the track's kind are added to those (a name the track lists
+    keeps the track's variants of it, else runs with its defaults), or with
+    ``only`` replace them; ``all_installed`` adds every installed entry.
+    Excluded names are left out; every excluded or listed name must exist."""
     out = {}
     for track in comp.tracks:
         kind = track_kind(track)
         where = f"competition {comp.name!r}, track {track.name!r}"
         for name in track.exclude:
             _known(catalog, kind, name, f"{where}, exclude")
-        for name in track.entries or []:
-            _known(catalog, kind, name, f"{where}, entries")
-        if entries:
-            names = [n for n in entries if n in catalog.names(kind)]
-        elif all_installed:
-            names = catalog.names(kind)
-        elif track.entries is not None:
-            names = list(track.entries)
-        else:
-            names = catalog.builtin_names(kind)
-        out[track.name] = [n for n in names if n not in track.exclude]
+        own = track.variants() if track.entries is not None else [Variant.of(n) for n in catalog.builtin_names(kind)]
+        for v in own:
+            _known(catalog, kind, v.name, f"{where}, entries")
+        named = [n for n in entries or [] if n in catalog.names(kind)]
+        if all_installed:
+            named += catalog.names(kind)
+        added = [v for n in named for v in ([w for w in own if w.name == n] or [Variant.of(n)])]
+        chosen = added if only else own + added
+        out[track.name] = [v for v in dict.fromkeys(chosen) if v.name not in track.exclude]
     return out
 
 
@@ -150,17 +151,20 @@ def _check_managers(where: str, sp: SuitePlan, managers: list[tuple[str, dict[st
             catalog.check_options("manager", name, values, f"{where}, suite {sp.suite!r}")
 
 
-def _check_track(comp: Competition, track: Track, catalog: EntryCatalog, entries: list[str]) -> int:
-    """Check one track's fixed entries, options and suites (``entries``: the ones it
-    runs); its worlds x repeats."""
+def _check_track(comp: Competition, track: Track, catalog: EntryCatalog, entries: list[Variant]) -> int:
+    """Check one track's fixed entries, options and suites (``entries``: the
+    variants it runs, each with its options); its worlds x repeats."""
     where = f"competition {comp.name!r}, track {track.name!r}"
+    for v in entries:
+        if v.options:
+            catalog.check_options(track_kind(track), v.name, v.options, f"{where}, entry {v.label!r}")
     for kind, name, values in (("strategy", track.strategy, track.strategy_options),
                                ("manager", track.manager, track.manager_options)):
         if kind == track_kind(track):
             continue  # the compared kind: each entry runs with its default options
         _known(catalog, kind, name, where)
         catalog.check_options(kind, name, values, where)
-    managers = ([(e, {}) for e in entries] if track_kind(track) == "manager"
+    managers = ([(v.name, v.options) for v in entries] if track_kind(track) == "manager"
                 else [(track.manager, dict(track.manager_options))])
     runs = 0
     for sp in track.suites:
@@ -176,16 +180,19 @@ def _check_track(comp: Competition, track: Track, catalog: EntryCatalog, entries
 
 
 def check_competition(comp: Competition, catalog: EntryCatalog, tracks: list[str] | None = None,
-                      entries: list[str] | None = None, all_installed: bool = False) -> int:
+                      entries: list[str] | None = None, all_installed: bool = False, only: bool = False) -> int:
     """Resolve and validate everything ``comp`` names, restricted to ``tracks``
-    and ``entries`` when given (``--track``, ``--entry``; each must name something
-    that would run).  Returns the number of trials; raises :class:`OptionError`."""
+    when given, with ``entries`` (``--entry``; each must name something that would
+    run) added or, with ``only``, alone.  Returns the number of trials; raises
+    :class:`OptionError`."""
+    if only and not entries:
+        raise OptionError("--only runs the --entry entries alone: name at least one with --entry")
     known_tracks = [t.name for t in comp.tracks]
     for name in tracks or []:
         if name not in known_tracks:
             raise OptionError(f"--track {clip(name)}: competition {comp.name!r} has tracks {', '.join(known_tracks)}")
     chosen = [t for t in comp.tracks if not tracks or t.name in tracks]
-    by_track = resolve_entries(comp, catalog, entries, all_installed)
+    by_track = resolve_entries(comp, catalog, entries, all_installed, only)
     kinds = sorted({track_kind(t) for t in chosen})
     for name in entries or []:
         if not any(name in catalog.names(k) for k in kinds):

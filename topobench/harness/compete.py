@@ -88,6 +88,8 @@ class CompeteOutcome:
     skipped: int
     failed: int
     files: tuple[Path, Path] | None
+    #: the planned trials' records, in plan order (those already in the results file too)
+    records: list[dict[str, Any]]
 
 
 def meta_path(results: Path) -> Path:
@@ -126,11 +128,11 @@ def compete(comp: Competition, cat: Catalog, results: Path, out_dir: Path | None
             executor: str = "local", workers: int | None = None, scheduler: str | None = None,
             force: bool = False, tracks: list[str] | None = None, entries: list[str] | None = None,
             record: RecordPlan | None = None, all_installed: bool = False, sandbox: str = "auto",
-            batch: int | None = None) -> CompeteOutcome:
+            batch: int | None = None, only: bool = False) -> CompeteOutcome:
     check_executor(executor)
-    check_competition(comp, CatalogEntries(cat), tracks, entries, all_installed)
+    check_competition(comp, CatalogEntries(cat), tracks, entries, all_installed, only)
     check_outputs(comp, results, out_dir, record)
-    tasks = plan(comp, cat, tracks, entries, all_installed)
+    tasks = plan(comp, cat, tracks, entries, all_installed, only)
     with ResultsStore(results, model=CompetitionRecord, lock=True) as store:
         return _compete(comp, cat, tasks, store, results, out_dir, console, executor, workers, scheduler, force,
                         record, sandbox, batch)
@@ -173,10 +175,10 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
         mp.write_text(json.dumps({**env, "descriptions": descriptions}, indent=1) + "\n")
     except OSError as exc:  # the results are stored; only the provenance file failed
         raise OptionError(f"cannot write {mp}: {exc.strerror or exc}; the results are in {results}") from None
-    records = [store.get(t.key) for t in tasks]
-    board = leaderboard.build([r for r in records if r is not None], env, descriptions, comp.rank_by)
+    records = [r for r in (store.get(t.key) for t in tasks) if r is not None]
+    board = leaderboard.build(records, env, descriptions, comp.rank_by)
     files = leaderboard.write(board, out_dir) if out_dir is not None else None
-    return CompeteOutcome(board, len(todo), skipped, failed, files)
+    return CompeteOutcome(board, len(todo), skipped, failed, files, records)
 
 
 def check_outputs(comp: Competition, results: Path, out_dir: Path | None, record: RecordPlan | None) -> None:

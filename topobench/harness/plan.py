@@ -36,6 +36,12 @@ def validation_requests(comp: Competition) -> list[tuple[str, str, dict[str, Any
     out: list[tuple[str, str, dict[str, Any]]] = []
     for track in comp.tracks:
         planar = any(sp.planar for sp in track.suites)
+        kind = track_kind(track)
+        for v in track.variants():  # the options of every listed variant (a grid's combinations)
+            if v.options:
+                out.append((kind, v.name, v.options))
+                if planar and kind == "manager" and "planar" not in v.options:
+                    out.append((kind, v.name, {**v.options, "planar": True}))
         if track.name == "managers":
             out.append(("strategy", track.strategy, dict(track.strategy_options)))
             if planar:
@@ -48,49 +54,44 @@ def validation_requests(comp: Competition) -> list[tuple[str, str, dict[str, Any
 
 
 def plan(comp: Competition, cat: Catalog, tracks: list[str] | None = None,
-         entries: list[str] | None = None, all_installed: bool = False) -> list[Task]:
+         entries: list[str] | None = None, all_installed: bool = False, only: bool = False) -> list[Task]:
     """The trials of ``comp`` (restricted to ``tracks`` and ``entries``), each keyed
     by its identity; the entries resolved as
     :func:`~topobench.competitions.validate.resolve_entries` says."""
     reg = referee_registry(cat)
     tasks: list[Task] = []
-    by_track = resolve_entries(comp, CatalogEntries(cat), entries, all_installed)
+    by_track = resolve_entries(comp, CatalogEntries(cat), entries, all_installed, only)
     for track in comp.tracks:
         if tracks and track.name not in tracks:
             continue
-        chosen = [cat.get(track_kind(track), n) for n in by_track[track.name]]
+        chosen = [(v, cat.get(track_kind(track), v.name)) for v in by_track[track.name]]
         fixed_kind = "strategy" if track.name == "managers" else "manager"
         fixed_name = track.strategy if fixed_kind == "strategy" else track.manager
         fixed_opts = dict(track.strategy_options if fixed_kind == "strategy" else track.manager_options)
         fixed = cat.get(fixed_kind, fixed_name)
         cat.check_options(fixed_kind, fixed_name, fixed_opts)
-        for e in chosen:
-            cat.check_options(e.kind, e.name, {})
+        for v, e in chosen:
+            cat.check_options(e.kind, e.name, v.options)
         for sp in track.suites:
             # the options each manager runs with on this suite: planar=true added where it is declared planar
-            m_opts_of = {m: knowledge_options(fixed_opts if fixed_kind == "manager" else {}, sp,
-                                              cat.option_names("manager", m))
-                         for m in ([fixed_name] if fixed_kind == "manager" else [e.name for e in chosen])}
-            for m, opts in m_opts_of.items():
+            m_opts_of = {v.label: (m, knowledge_options(opts, sp, cat.option_names("manager", m)))
+                         for v, m, opts in ([(v, fixed_name, fixed_opts) for v, _ in chosen] if fixed_kind == "manager"
+                                            else [(v, v.name, v.options) for v, _ in chosen])}
+            for m, opts in m_opts_of.values():
                 cat.check_options("manager", m, opts)
             suite = reg.get("suite", sp.suite).create()
             count = len(suite) if sp.worlds is None else min(sp.worlds, len(suite))
             for i in range(count):
                 for rep in range(sp.repeats):
                     seed = trial_seed(comp.seed, sp.suite, i, rep)
-                    for e in chosen:
-                        if e.kind == "strategy":
-                            s_name, s_opts = e.name, {}
-                            m_name = track.manager
-                        else:
-                            s_name, s_opts = track.strategy, fixed_opts
-                            m_name = e.name
-                        m_opts = m_opts_of[m_name]
+                    for v, e in chosen:
+                        s_name, s_opts = (e.name, v.options) if e.kind == "strategy" else (track.strategy, fixed_opts)
+                        m_name, m_opts = m_opts_of[v.label]
                         plugins = cat.plugins_for(s_name, m_name)
                         ident = {
                             "competition": comp.name, "competition_version": comp.version, "track": track.name,
                             "suite": sp.suite, "suite_version": suite.version, "suite_hash": suite.sha256,
-                            "world": i, "repeat": rep, "entry": e.name, "plugin": e.plugin,
+                            "world": i, "repeat": rep, "entry": v.label, "plugin": e.plugin,
                             "plugin_version": e.version, "distribution": e.dist.name, "content_hash": e.dist.content_hash,
                             "code": {d.name: d.content_hash for d in (e.dist, fixed.dist, cat.dists[BUILTIN])},
                             "strategy": s_name, "strategy_options": s_opts,

@@ -42,7 +42,8 @@ class CompetitionRecord(BaseModel):
     suite_hash: str = Field(description="sha256 of the suite's content (topobench suites)")
     world: int = Field(ge=0, description="index of the world in the suite")
     repeat: int = Field(ge=0, description="which of the track's seeds per world")
-    entry: str = Field(description="the strategy (or, in the managers track, the manager) ranked")
+    entry: str = Field(description="the strategy (or, in the managers track, the manager) ranked, as its row "
+                       "label: its name, or name[k=v,...] for a variant of a grid entry run with those options")
     plugin: str
     plugin_version: str
     distribution: str | None = Field(None, description="the installed distribution the entry comes from "

@@ -47,7 +47,7 @@ from pydantic import BaseModel, ConfigDict, StringConstraints, ValidationError
 
 from ..errors import InfrastructureError, TopobenchError
 from ..jsonio import NOT_JSON, first_error, parse_json
-from ..names import Name
+from ..names import Label, Name
 from ..protocols import TrialResult
 
 
@@ -76,7 +76,7 @@ class CompetitionRecord(StoredRecord):
     suite: Name
     suite_version: str
     suite_hash: str
-    entry: Name
+    entry: Label
     plugin: str
     plugin_version: str
 
