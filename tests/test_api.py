@@ -55,14 +55,19 @@ class Clockwise:
         return 1 % observation.degree
 
 
+def _same(a, b) -> bool:
+    """Two results equal but for the manager's wall time."""
+    return a.model_dump(exclude={"wall_s"}) == b.model_dump(exclude={"wall_s"})
+
+
 def test_run_takes_networkx_graphs_worlds_and_objects():
     cube = nx.hypercube_graph(3)  # planar: its rotation comes from a planar embedding
     first = topobench.run(cube, "lbe", "hma", manager_options={"n": 200}, seed=1)
-    assert first == topobench.run(nx.hypercube_graph(3), "lbe", "hma", manager_options={"n": 200}, seed=1)
+    assert _same(first, topobench.run(nx.hypercube_graph(3), "lbe", "hma", manager_options={"n": 200}, seed=1))
     assert first.status == "ok" and first.cover_step is not None and first.top_equivalent is not None
     world = load_builtin_suite("ci-tiny")[3]  # the 2x3 grid
     by_name = topobench.run("ci-tiny:3", "bft", "dst", stop="steps:40", seed=2)
-    assert topobench.run(world, "bft", "dst", stop="steps:40", seed=2) == by_name
+    assert _same(topobench.run(world, "bft", "dst", stop="steps:40", seed=2), by_name)
     walker = Clockwise()
     res = topobench.run(world, walker, "hma", stop="steps:25")
     assert res.steps == 25 and walker.seen == 25 and res.status == "ok"
@@ -82,7 +87,7 @@ def test_compete_returns_the_records_and_resumes(tmp_path):
     assert topobench.compete(comp, results=results, workers=1) == recs  # nothing rerun: identical, timings too
     assert not (tmp_path / "results").exists() and results.is_file()
     table = topobench.load_results(results)
-    assert list(table["entry"]) == sorted(r["entry"] for r in recs) or len(table) == 4
+    assert sorted(table["entry"]) == sorted(r["entry"] for r in recs)
 
 
 def test_load_results_is_flat_typed_and_the_same_for_every_record():
