@@ -339,33 +339,73 @@ def compete(
 
 @app.command("leaderboard")
 def leaderboard_cmd(
-    results: Optional[Path] = typer.Argument(None, help="a results file (default: the leaderboard the last "
-                                                         "`compete` in this folder wrote)"),
+    results: Optional[list[Path]] = typer.Argument(None, help="a results file (default: the leaderboard the last "
+                                                               "`compete` in this folder wrote); with --html, one "
+                                                               "or more, one competition each"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="also rewrite the .json and .md here"),
     wide: bool = typer.Option(False, "--wide", help="every column (plugin, trials, resources, per-suite scores)"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
+    html: Optional[Path] = typer.Option(None, "--html", help="write the board as a static web site into this "
+                                        "folder (an index, a page per competition and per entry; no server needed)"),
+    recordings: Optional[Path] = typer.Option(None, "--recordings", help="with --html: link the recordings "
+                                              "`compete --record` wrote into this folder from the entries' pages"),
 ) -> None:
     """Re-render a leaderboard from a results file without rerunning anything.
 
     Entries' descriptions come from the results' meta file when it records them,
-    else from the installed plugins (an entry no longer installed has none)."""
+    else from the installed plugins (an entry no longer installed has none).
+    `--html DIR` writes the web site (`DIR/index.html`) instead of printing the board."""
     from . import leaderboard as lb
     from .harness.compete import last_board
     from .jsonio import read_json
 
-    if results is None:
+    paths = list(results or [])
+    if recordings is not None and html is None:
+        raise OptionError("--recordings needs --html (the recordings are linked from the site's entry pages)")
+    if len(paths) > 1 and (html is None or out_dir is not None or as_json):
+        raise OptionError("several results files make one web site: give --html DIR, and no --out or --json")
+    if html is not None:
+        _write_site(paths, html, out_dir, as_json, recordings)
+        return
+    if not paths:
         doc = read_json(last_board(), OptionError, "leaderboard file")
         if not isinstance(doc, dict) or not isinstance(doc.get("competition"), str):
             raise OptionError("the last competition's leaderboard file is not a leaderboard")
         _check_board_out(out_dir, doc["competition"], [])
     else:
-        doc = _board_of(results, out_dir)
+        doc = _board_of(paths[0], out_dir)
     if out_dir is not None:
         lb.write(doc, out_dir)
     if as_json:
         _emit_json(doc)
     else:
         _print_board(doc, wide)
+
+
+def _write_site(paths: list[Path], html: Path, out_dir: Optional[Path], as_json: bool,
+                recordings: Optional[Path]) -> None:
+    """``leaderboard --html``: the site from each results file's board (the last
+    ``compete``'s results when none is named), plus ``--out``'s files for one."""
+    from . import leaderboard as lb
+    from . import site
+    from .harness.compete import last_results, meta_path
+
+    paths = paths or [last_results()]
+    sources, inputs = [], []
+    for p in paths:
+        records, meta, descriptions = _read_results(p)
+        _check_board_out(out_dir, records[0]["competition"], [p, meta_path(p)])
+        doc = lb.build(records, meta if meta is not None else lb.environment(), descriptions)
+        # no meta file: the pages say so rather than show this machine and today's date
+        sources.append(site.source(p, doc, records, recordings, provenance=meta is not None))
+        inputs += [p, meta_path(p)]
+    written = site.write(sources, html, inputs)
+    if out_dir is not None:
+        lb.write(sources[0].doc, out_dir)
+    if as_json:
+        _emit_json(sources[0].doc)
+    else:
+        out.print(f"wrote {len(written)} pages into {html}; open {html / 'index.html'}", markup=False)
 
 
 def _print_board(doc: dict[str, Any], wide: bool) -> None:
@@ -390,10 +430,9 @@ def _check_board_out(out_dir: Optional[Path], name: str, inputs: list[Path]) -> 
             raise OptionError(f"--out {out_dir}: the leaderboard file {board} would overwrite its input")
 
 
-def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
-    """The leaderboard built from a results file (and the environment noted beside it);
-    never writes its input."""
-    from . import leaderboard as lb
+def _read_results(results: Path) -> tuple[list[dict[str, Any]], Optional[dict[str, Any]], dict[str, str]]:
+    """A results file's records (one competition), the meta file beside it (None when
+    there is none) and the entries' descriptions; never writes its input."""
     from .harness.compete import meta_path
     from .harness.store import CompetitionRecord, ResultsStore, repair_hint
     from .jsonio import read_json
@@ -406,18 +445,29 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
                   f"write); {repair_hint(results)} drops it", markup=False, highlight=False)
     if not len(store):
         raise OptionError(f"results file {results} holds no records")
-    names = sorted({r["competition"] for r in store.values()})
+    records = list(store.values())
+    names = sorted({r["competition"] for r in records})
     if len(names) > 1:
         raise OptionError(f"results file {results} mixes competitions {', '.join(names)}; a board ranks one")
     mp = meta_path(results)
-    meta = read_json(mp, OptionError, "results meta file") if mp.exists() else lb.environment()
-    if not isinstance(meta, dict):
+    meta = read_json(mp, OptionError, "results meta file") if mp.exists() else None
+    if meta is not None and not isinstance(meta, dict):
         raise OptionError(f"results meta file {mp}: not a JSON object")
-    _check_board_out(out_dir, names[0], [results, mp])
-    descriptions = meta.pop("descriptions", None)
+    descriptions = meta.pop("descriptions", None) if meta is not None else None
     if descriptions is None:
         descriptions = _registry().descriptions()
-    return lb.build(store.values(), meta, descriptions)
+    return records, meta, descriptions
+
+
+def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
+    """The leaderboard built from a results file (and the environment noted beside it,
+    else this machine's); never writes its input."""
+    from . import leaderboard as lb
+    from .harness.compete import meta_path
+
+    records, meta, descriptions = _read_results(results)
+    _check_board_out(out_dir, records[0]["competition"], [results, meta_path(results)])
+    return lb.build(records, meta if meta is not None else lb.environment(), descriptions)
 
 
 results_app = typer.Typer(no_args_is_help=True, help="Look after results files.")

@@ -567,16 +567,20 @@ def sandbox_line(box: dict[str, Any]) -> str:
     return "; ".join(parts) + "."
 
 
+#: what a board's reader needs first (the Markdown board and the web site open with it)
+INTRO = ("Solved = the true map is retained (anchored, rotation-preserving match) when the trial ends; "
+         "top-eq = the top-ranked map predicts every observation the world can produce from the anchored "
+         "start; rank-1 = the true map is ranked first.  Each track opens with its overall standing, then "
+         "the per-suite detail; under each table, its ranking rule, interval method and columns.")
+
+
 def markdown(doc: dict[str, Any]) -> str:
     """The board as Markdown, every column shown (a document has room)."""
     env = doc["environment"]
     lines = [f"# Leaderboard: {doc['competition']} (version {doc['version']})", "",
              f"Generated {env.get('date')} by topobench {env.get('topobench')} on {env.get('platform')} "
              f"({env.get('machine')}, {env.get('cpus')} CPUs), Python {env.get('python')}, numpy {env.get('numpy')}.",
-             "", "Solved = the true map is retained (anchored, rotation-preserving match) when the trial ends; "
-             "top-eq = the top-ranked map predicts every observation the world can produce from the anchored "
-             "start; rank-1 = the true map is ranked first.  Each track opens with its overall standing, then "
-             "the per-suite detail; under each table, its ranking rule, interval method and columns.", "",
+             "", INTRO, "",
              "Plugins: " + ", ".join(f"{k} {v}" for k, v in doc["plugins"].items()), ""]
     if env.get("sandbox"):
         lines += [sandbox_line(env["sandbox"]), ""]

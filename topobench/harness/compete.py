@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,14 @@ from .plan import plan
 from .store import CompetitionRecord, ResultsStore
 
 FAILED = ("error", "timeout", "oom", "invalid")
+
+
+def recording_name(ident: Mapping[str, Any], key: str) -> str:
+    """The file name of a trial's recording in a ``--record`` folder, from its identity
+    (a task's ``ident`` or its stored record, which holds the same fields): the
+    leaderboard site finds the recordings by it."""
+    i = ident
+    return f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{key[:10]}.rrd"
 
 
 @dataclass(frozen=True)
@@ -67,9 +76,7 @@ class RecordPlan:
     def path(self, task: Task) -> tuple[str, str, int]:
         from ..recording import recording_id
 
-        i = task.ident
-        name = f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{task.key[:10]}.rrd"
-        return (str(self.folder / name), recording_id(task.key), self.top_k)
+        return (str(self.folder / recording_name(task.ident, task.key)), recording_id(task.key), self.top_k)
 
     def upfront(self, tasks: list[Task]) -> dict[str, tuple[str, str, int]]:
         if self.mode == "all":
@@ -116,6 +123,18 @@ def last_board() -> Path:
     if not board.is_file():
         raise OptionError(f"the last competition's leaderboard {board} is gone; name a results file")
     return board
+
+
+def last_results() -> Path:
+    """The results file the last ``compete`` in this folder wrote (``leaderboard --html``
+    needs the records themselves, not only the board: they hold each failed trial)."""
+    from ..errors import OptionError
+
+    last_board()  # the same errors when no competition ran here
+    results = Path(json.loads(LAST_COMPETE.read_text())["results"])
+    if not results.is_file():
+        raise OptionError(f"the last competition's results file {results} is gone; name a results file")
+    return results
 
 
 def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
