@@ -355,10 +355,6 @@ def leaderboard_cmd(
     Entries' descriptions come from the results' meta file when it records them,
     else from the installed plugins (an entry no longer installed has none).
     `--html DIR` writes the web site (`DIR/index.html`) instead of printing the board."""
-    from . import leaderboard as lb
-    from .harness.compete import last_board
-    from .jsonio import read_json
-
     paths = list(results or [])
     if recordings is not None and html is None:
         raise OptionError("--recordings needs --html (the recordings are linked from the site's entry pages)")
@@ -367,7 +363,12 @@ def leaderboard_cmd(
     if html is not None:
         _write_site(paths, html, out_dir, as_json, recordings)
         return
+    from . import leaderboard as lb
+    from .jsonio import read_json
+
     if not paths:
+        from .harness.compete import last_board
+
         doc = read_json(last_board(), OptionError, "leaderboard file")
         if not isinstance(doc, dict) or not isinstance(doc.get("competition"), str):
             raise OptionError("the last competition's leaderboard file is not a leaderboard")
@@ -388,9 +389,12 @@ def _write_site(paths: list[Path], html: Path, out_dir: Optional[Path], as_json:
     ``compete``'s results when none is named), plus ``--out``'s files for one."""
     from . import leaderboard as lb
     from . import site
-    from .harness.compete import last_results, meta_path
+    from .harness.store import meta_path
 
-    paths = paths or [last_results()]
+    if not paths:
+        from .harness.compete import last_results
+
+        paths = [last_results()]
     sources, inputs = [], []
     for p in paths:
         records, meta, descriptions = _read_results(p)
@@ -433,8 +437,7 @@ def _check_board_out(out_dir: Optional[Path], name: str, inputs: list[Path]) -> 
 def _read_results(results: Path) -> tuple[list[dict[str, Any]], Optional[dict[str, Any]], dict[str, str]]:
     """A results file's records (one competition), the meta file beside it (None when
     there is none) and the entries' descriptions; never writes its input."""
-    from .harness.compete import meta_path
-    from .harness.store import CompetitionRecord, ResultsStore, repair_hint
+    from .harness.store import CompetitionRecord, ResultsStore, meta_path, repair_hint
     from .jsonio import read_json
 
     if not results.exists():
@@ -463,7 +466,7 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
     """The leaderboard built from a results file (and the environment noted beside it,
     else this machine's); never writes its input."""
     from . import leaderboard as lb
-    from .harness.compete import meta_path
+    from .harness.store import meta_path
 
     records, meta, descriptions = _read_results(results)
     _check_board_out(out_dir, records[0]["competition"], [results, meta_path(results)])

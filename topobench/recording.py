@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +59,14 @@ def end_event(result: TrialResult) -> str:
     verdict = f"solved, the true map ranked {result.rank}" if result.rank is not None else \
         "not solved, the true map not held"
     return f"trial ended: {result.status}, {verdict}"
+
+
+def recording_name(ident: Mapping[str, Any], key: str) -> str:
+    """The file name of a trial's recording in a ``compete --record`` folder, from its
+    identity (a task's ``ident`` or its stored record, which holds the same fields):
+    the leaderboard site finds the recordings by it."""
+    i = ident
+    return f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{key[:10]}.rrd"
 
 
 def recording_id(key: str) -> str:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,17 +35,9 @@ from .executors import check_executor, default_workers, run_tasks
 from .referee import ContestantPool
 from .isolation import Limits
 from .plan import plan
-from .store import CompetitionRecord, ResultsStore
+from .store import CompetitionRecord, ResultsStore, meta_path
 
 FAILED = ("error", "timeout", "oom", "invalid")
-
-
-def recording_name(ident: Mapping[str, Any], key: str) -> str:
-    """The file name of a trial's recording in a ``--record`` folder, from its identity
-    (a task's ``ident`` or its stored record, which holds the same fields): the
-    leaderboard site finds the recordings by it."""
-    i = ident
-    return f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{key[:10]}.rrd"
 
 
 @dataclass(frozen=True)
@@ -74,7 +65,7 @@ class RecordPlan:
         return RecordPlan(folder, mode, top_k)
 
     def path(self, task: Task) -> tuple[str, str, int]:
-        from ..recording import recording_id
+        from ..recording import recording_id, recording_name
 
         return (str(self.folder / recording_name(task.ident, task.key)), recording_id(task.key), self.top_k)
 
@@ -95,10 +86,6 @@ class CompeteOutcome:
     skipped: int
     failed: int
     files: tuple[Path, Path] | None
-
-
-def meta_path(results: Path) -> Path:
-    return results.with_name(results.name + ".meta.json")
 
 
 #: where ``compete`` notes, in the folder it runs in, which leaderboard it wrote last;

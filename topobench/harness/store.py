@@ -81,6 +81,11 @@ class CompetitionRecord(StoredRecord):
     plugin_version: str
 
 
+def meta_path(results: Path) -> Path:
+    """The file beside a results file that holds its run's environment and the entries' descriptions."""
+    return results.with_name(results.name + ".meta.json")
+
+
 def repair_hint(path: Path, corrupt: bool = False) -> str:
     return f"`topobench results repair {path}{' --drop-corrupt' if corrupt else ''}`"
 

@@ -103,7 +103,7 @@ def source(results: Path, doc: dict[str, Any], records: Sequence[dict[str, Any]]
     """A :class:`Source` for a results file; with ``recordings`` (a ``compete --record``
     folder) each trial whose recording is there gets a link (found by the name
     ``compete`` gives it)."""
-    from ..harness.compete import recording_name
+    from ..recording import recording_name
 
     found: dict[str, Path] = {}
     if recordings is not None:
@@ -216,6 +216,9 @@ PALETTE = ("#4e79a7", "#f28e2b", "#e15759", "#76b7b2", "#59a14f", "#edc948", "#b
            "#bab0ac")
 
 
+_COST = {"median_cover": "median steps to edge coverage", "median_steps": "median steps until the stop"}
+
+
 def _f(x: float) -> str:
     return f"{x:.1f}"
 
@@ -273,8 +276,7 @@ def plot(rows: Sequence[dict[str, Any]], rule: Mapping[str, Any], colours: Mappi
     parts += [el("line", {"class": "axis", "x1": left, "x2": x1, "y1": h - bottom, "y2": h - bottom}),
               el("line", {"class": "axis", "x1": left, "x2": left, "y1": top, "y2": h - bottom}),
               el("text", {"x": _f((left + x1) / 2), "y": h - 8, "text-anchor": "middle"},
-                 f"median {cost.replace('median_', '').replace('cover', 'steps to edge coverage')}"
-                 + (" (log scale)" if log else "")),
+                 _COST[cost] + (" (log scale)" if log else "")),
               el("text", {"x": 14, "y": _f((top + h - bottom) / 2), "text-anchor": "middle",
                           "transform": f"rotate(-90 14 {_f((top + h - bottom) / 2)})"}, f"{rule['label']} fraction")]
     if missing:
@@ -317,7 +319,7 @@ def _plot_caption(doc: dict[str, Any], track: str, rows: Sequence[dict[str, Any]
     rule = doc["rules"][track]
     methods = sorted({m for r in rows for m in r["methods"].values() if m})
     return (f"Trade-off: the {rule['label']} fraction (ranked by) against the "
-            f"{rule['cost'].replace('_', ' ')}, one marker per entry, numbered by position; bars are 95% intervals "
+            f"{_COST[rule['cost']]}, one marker per entry, numbered by position; bars are 95% intervals "
             f"({', '.join(lb.METHODS[m] for m in methods)}). Hover a marker for its values.")
 
 
