@@ -277,14 +277,14 @@ def test_two_results_files_of_one_competition_are_refused():
 # --- the committed site ---------------------------------------------------------------------------------------
 
 def test_committed_site_is_a_fresh_generation():
-    from topobench.cli import _read_results
+    from topobench.cli import _descriptions, _read_results
 
     sources = []
     for name in COMMITTED:
         path = ROOT / "leaderboards" / f"{name}.results.jsonl"
-        records, meta, descriptions = _read_results(path)
-        assert meta is not None, f"{path}'s meta file is missing"
-        sources.append(site.source(path, lb.build(records, meta, descriptions), records))
+        records, meta = _read_results(path)
+        assert meta is not None and "descriptions" in meta, f"{path}'s meta file is missing or incomplete"
+        sources.append(site.source(path, lb.build(records, meta, _descriptions(meta)), records))
     pages = site.render(sources, SITE)
     committed = {p.relative_to(SITE).as_posix() for p in SITE.rglob("*") if p.is_file()}
     assert committed == set(pages), f"leaderboards/site holds other files than a fresh generation; `{REGENERATE}`"
@@ -401,6 +401,14 @@ def _chromium() -> str:
 
 
 def test_the_site_in_a_real_browser(tmp_path):
+    """The board page in headless Chromium (the distribution's package): a row per
+    board entry in every table, a marker per entry in every plot, a real click on a
+    header sorts the rows (numbers as numbers, a missing value last) and a second
+    reverses them; no hostile script ran; screenshots in ``tmp_path``.
+
+    Driven over Chromium's DevTools protocol on a pipe (:class:`Chromium`), not
+    selenium or playwright: no Python dependency, no chromedriver to match to the
+    browser's exact version, no browser build of playwright's own."""
     binary = _chromium()
     src = _source(_records())
     site.write([src], tmp_path / "site")

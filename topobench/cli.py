@@ -390,15 +390,18 @@ def _write_site(paths: list[Path], html: Path, out_dir: Optional[Path], as_json:
     from . import leaderboard as lb
     from . import site
     from .harness.store import meta_path
+    from .paths import check_output_dir
 
+    check_output_dir(html, "--html")  # before any work
     if not paths:
         from .harness.compete import last_results
 
         paths = [last_results()]
     sources, inputs = [], []
     for p in paths:
-        records, meta, descriptions = _read_results(p)
+        records, meta = _read_results(p)
         _check_board_out(out_dir, records[0]["competition"], [p, meta_path(p)])
+        descriptions = _descriptions(meta)
         doc = lb.build(records, meta if meta is not None else lb.environment(), descriptions)
         # no meta file: the pages say so rather than show this machine and today's date
         sources.append(site.source(p, doc, records, recordings, provenance=meta is not None))
@@ -434,9 +437,9 @@ def _check_board_out(out_dir: Optional[Path], name: str, inputs: list[Path]) -> 
             raise OptionError(f"--out {out_dir}: the leaderboard file {board} would overwrite its input")
 
 
-def _read_results(results: Path) -> tuple[list[dict[str, Any]], Optional[dict[str, Any]], dict[str, str]]:
-    """A results file's records (one competition), the meta file beside it (None when
-    there is none) and the entries' descriptions; never writes its input."""
+def _read_results(results: Path) -> tuple[list[dict[str, Any]], Optional[dict[str, Any]]]:
+    """A results file's records (one competition) and the meta file beside it (None
+    when there is none); never writes its input."""
     from .harness.store import CompetitionRecord, ResultsStore, meta_path, repair_hint
     from .jsonio import read_json
 
@@ -456,10 +459,14 @@ def _read_results(results: Path) -> tuple[list[dict[str, Any]], Optional[dict[st
     meta = read_json(mp, OptionError, "results meta file") if mp.exists() else None
     if meta is not None and not isinstance(meta, dict):
         raise OptionError(f"results meta file {mp}: not a JSON object")
+    return records, meta
+
+
+def _descriptions(meta: Optional[dict[str, Any]]) -> dict[str, str]:
+    """The entries' descriptions: those stored in the meta file (taken out of it), else
+    the installed plugins' (asked only after the output checks, as plugins load slowly)."""
     descriptions = meta.pop("descriptions", None) if meta is not None else None
-    if descriptions is None:
-        descriptions = _registry().descriptions()
-    return records, meta, descriptions
+    return _registry().descriptions() if descriptions is None else descriptions
 
 
 def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
@@ -468,8 +475,9 @@ def _board_of(results: Path, out_dir: Optional[Path]) -> dict[str, Any]:
     from . import leaderboard as lb
     from .harness.store import meta_path
 
-    records, meta, descriptions = _read_results(results)
+    records, meta = _read_results(results)
     _check_board_out(out_dir, records[0]["competition"], [results, meta_path(results)])
+    descriptions = _descriptions(meta)
     return lb.build(records, meta if meta is not None else lb.environment(), descriptions)
 
 
