@@ -35,7 +35,7 @@ from .executors import check_executor, default_workers, run_tasks
 from .referee import ContestantPool
 from .isolation import Limits
 from .plan import plan
-from .store import CompetitionRecord, ResultsStore
+from .store import CompetitionRecord, ResultsStore, meta_path
 
 FAILED = ("error", "timeout", "oom", "invalid")
 
@@ -65,11 +65,9 @@ class RecordPlan:
         return RecordPlan(folder, mode, top_k)
 
     def path(self, task: Task) -> tuple[str, str, int]:
-        from ..recording import recording_id
+        from ..recording import recording_id, recording_name
 
-        i = task.ident
-        name = f"{i['track']}-{i['suite']}-{i['world']}-{i['repeat']}-{i['entry']}-{task.key[:10]}.rrd"
-        return (str(self.folder / name), recording_id(task.key), self.top_k)
+        return (str(self.folder / recording_name(task.ident, task.key)), recording_id(task.key), self.top_k)
 
     def upfront(self, tasks: list[Task]) -> dict[str, tuple[str, str, int]]:
         if self.mode == "all":
@@ -90,10 +88,6 @@ class CompeteOutcome:
     files: tuple[Path, Path] | None
     #: the planned trials' records, in plan order (those already in the results file too)
     records: list[dict[str, Any]]
-
-
-def meta_path(results: Path) -> Path:
-    return results.with_name(results.name + ".meta.json")
 
 
 #: where ``compete`` notes, in the folder it runs in, which leaderboard it wrote last;
@@ -118,6 +112,18 @@ def last_board() -> Path:
     if not board.is_file():
         raise OptionError(f"the last competition's leaderboard {board} is gone; name a results file")
     return board
+
+
+def last_results() -> Path:
+    """The results file the last ``compete`` in this folder wrote (``leaderboard --html``
+    needs the records themselves, not only the board: they hold each failed trial)."""
+    from ..errors import OptionError
+
+    last_board()  # the same errors when no competition ran here
+    results = Path(json.loads(LAST_COMPETE.read_text())["results"])
+    if not results.is_file():
+        raise OptionError(f"the last competition's results file {results} is gone; name a results file")
+    return results
 
 
 def record_of(task: Task, result: dict[str, Any]) -> dict[str, Any]:
