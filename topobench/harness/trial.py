@@ -116,6 +116,38 @@ def prepare(spec: TrialSpec, reg: Registry | None = None, world: World | None = 
     return stop, world, robot, strategy_seed, s_entry.create(s_opts), m_entry.create(m_opts)
 
 
+def score_trial(spec: TrialSpec, stop: StopRule, world: World, robot: Robot, manager: Any, status: str,
+                halted: bool, reason: str | None, t0: float) -> tuple[TrialResult, list[dict[str, Any]]]:
+    """Score a walk that has ended: the trial's result and the manager's final ranked set.
+
+    The one scorer of a walk, shared by :func:`run_trial` and the Gymnasium
+    environment (:mod:`topobench.gym`), so an episode is scored exactly as a
+    trial: ``solved``/``rank`` against the truth anchored at the robot's true
+    state, ``top_equivalent`` on the product automaton.  ``status`` is the
+    walk's (anything but ``"ok"`` scores nothing); ``t0`` the walk's start on
+    ``time.perf_counter``, for a manager that reports no ``wall_s``.
+    """
+    goal_met = {"cover": robot.covered, "halt": halted, "steps": True}[stop.kind]
+    ranked: list[dict[str, Any]] = []
+    rank = None
+    iso = False
+    if status == "ok":
+        ranked = manager.ranked()
+        rank = true_rank(world, ranked, (robot.vertex, robot.ref))
+        iso = any_isomorphic(world, ranked)
+    top_eq, identifiable = predictive_scores(world, ranked if status == "ok" else None, (robot.vertex, robot.ref),
+                                             multigraph_option(spec.manager_options))
+    result = TrialResult(
+        status=status, solved=rank is not None, isomorphic=iso, rank=rank,
+        top_equivalent=top_eq, identifiable=identifiable,
+        cover_step=robot.edge_cover_step, vertex_cover_step=robot.vertex_cover_step, steps=robot.steps,
+        halted=halted, capped=status == "ok" and not goal_met and not halted,
+        max_hypotheses=int(getattr(manager, "max_held", 0)), peak_bytes=int(getattr(manager, "peak_bytes", 0)),
+        wall_s=float(getattr(manager, "wall_s", time.perf_counter() - t0)), reason=reason,
+    )
+    return result, ranked
+
+
 def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None = None,
               observer: TrialObserver | None = None, agents: Agents | None = None) -> TrialOutcome:
     stop, world, robot, strategy_seed, strategy, manager = prepare(spec, reg, world, agents)
@@ -161,24 +193,7 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
             observer.on_step(robot.steps, action, obs, robot, manager)
         if manager.status == "exhausted":
             status, reason = "exhausted", f"the hypothesis set died out at step {robot.steps}"
-    goal_met = {"cover": robot.covered, "halt": halted, "steps": True}[stop.kind]
-    ranked: list[dict[str, Any]] = []
-    rank = None
-    iso = False
-    if status == "ok":
-        ranked = manager.ranked()
-        rank = true_rank(world, ranked, (robot.vertex, robot.ref))
-        iso = any_isomorphic(world, ranked)
-    top_eq, identifiable = predictive_scores(world, ranked if status == "ok" else None, (robot.vertex, robot.ref),
-                                             multigraph_option(spec.manager_options))
-    result = TrialResult(
-        status=status, solved=rank is not None, isomorphic=iso, rank=rank,
-        top_equivalent=top_eq, identifiable=identifiable,
-        cover_step=robot.edge_cover_step, vertex_cover_step=robot.vertex_cover_step, steps=robot.steps,
-        halted=halted, capped=status == "ok" and not goal_met and not halted,
-        max_hypotheses=int(getattr(manager, "max_held", 0)), peak_bytes=int(getattr(manager, "peak_bytes", 0)),
-        wall_s=float(getattr(manager, "wall_s", time.perf_counter() - t0)), reason=reason,
-    )
+    result, ranked = score_trial(spec, stop, world, robot, manager, status, halted, reason, t0)
     if observer is not None:
         observer.on_end(result, robot, manager)
     log = ObservationLog.model_construct(observations=observations, actions=actions)
