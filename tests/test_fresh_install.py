@@ -74,7 +74,7 @@ def test_the_readme_install_works_in_a_new_venv_with_its_bundled_pip(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     probe = """
 import importlib.metadata as md, json
-import pip, rerun, topobench, topobench_infogain, topobench_randomwalk
+import pip, rerun, topobench, topobench_infogain, topobench_randomwalk, topobench_tabular
 print(json.dumps({"pip": pip.__version__, "topobench": topobench.__file__,
                   "plugins": sorted(ep.name for ep in md.entry_points(group="topobench"))}))
 """
@@ -83,4 +83,4 @@ print(json.dumps({"pip": pip.__version__, "topobench": topobench.__file__,
     doc = json.loads(seen.stdout)
     assert doc["pip"] == ensurepip.version()  # nothing upgraded pip: the venv's own one did the install
     assert Path(doc["topobench"]).is_relative_to(copy)
-    assert {"randomwalk", "infogain"} <= set(doc["plugins"])
+    assert {"randomwalk", "infogain", "tabular"} <= set(doc["plugins"])

@@ -148,8 +148,9 @@ def test_bad_actions_and_misuse_are_clear_errors():
         env.step(3)
     with pytest.raises(ValueError, match="not in the action space"):
         env.step(H + 1)
-    with pytest.raises(ValueError, match="not in the action space"):
-        env.step(0.5)
+    for bad in (0.5, None, "1"):
+        with pytest.raises(ValueError, match="not in the action space"):
+            env.step(bad)
     env.step(np.int64(H))                                             # numpy ints are actions
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(0)
@@ -157,6 +158,8 @@ def test_bad_actions_and_misuse_are_clear_errors():
         tg.TopoMapEnv(world="ci-tiny:0", manager="nope")
     with pytest.raises(OptionError, match="unknown reward"):
         tg.TopoMapEnv(world="ci-tiny:0", reward="shiny")
+    with pytest.raises(OptionError, match="at least 1"):
+        tg.TopoMapEnv(world="ci-tiny:0", stop="cover:0")
 
 
 class Wander:
@@ -260,3 +263,10 @@ def test_policy_strategy_halts_clips_and_resets_its_policy():
     s.reset(1)
     obs, info = tg.observe(Observation(degree=2), Belief(lambda k: one[:k], lambda: 1), 0, 4)
     assert obs["belief"][5:7].tolist() == [1.0, 1.0] and info["top"][0].pending == 2
+
+
+def test_the_default_action_space_covers_every_shipped_world():
+    """docs/gym.md: the default max_degree is the largest degree of any shipped world."""
+    from topobench.suites import builtin_suite_names, load_builtin_suite
+
+    assert max(max(w.degrees) for n in builtin_suite_names() for w in load_builtin_suite(n).worlds) == H == 8

@@ -1,6 +1,6 @@
 """Find the tabular policy by random search in the Gymnasium environment; write it into the package.
 
-    python plugins/topobench-tabular/train.py            # then reinstall nothing: params.json is read at run time
+    python plugins/topobench-tabular/train.py     # rewrites topobench_tabular/params.json (read at run time)
 
 The search is deliberately cheap (seconds, no learning library): ``--candidates``
 random tables (a rule per state, ``patience``, ``epsilon``; see
@@ -47,9 +47,9 @@ def mutate(params: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
 
 
 def evaluate(params: dict[str, Any], env: tg.TopoMapEnv, seeds: list[int]) -> float:
-    """Mean return over every world and seed (the episode seeds are fixed: common random numbers)."""
+    """Mean return over the environment's worlds and ``seeds`` (fixed episode seeds: common random numbers)."""
     returns = [tg.run_episode(env, TabularPolicy(params), seed=s, options={"world": w})[0]
-               for w in WORLDS for s in seeds]
+               for w in env.worlds for s in seeds]
     return float(np.mean(returns))
 
 
@@ -57,11 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--candidates", type=int, default=16, help="random tables, then as many mutations")
     ap.add_argument("--episodes", type=int, default=2, help="seeds per world for each evaluation")
+    ap.add_argument("--worlds", type=int, default=len(WORLDS), help="train on the first this many worlds")
     ap.add_argument("--seed", type=int, default=0, help="the search's own seed")
     ap.add_argument("--out", type=Path, default=PARAMS_FILE, help="where the parameters go")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    env = tg.TopoMapEnv(world=WORLDS, **ENV)
+    env = tg.TopoMapEnv(world=WORLDS[: args.worlds], **ENV)
     seeds = list(range(args.episodes))
     t0 = time.perf_counter()
     best, best_score = None, -np.inf
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"candidate {i}: mean return {score:.1f}", file=sys.stderr)
     assert best is not None
     out = {**best, "mean_return": round(best_score, 2),
-           "trained": {"worlds": WORLDS, **ENV, "episodes": args.episodes, "candidates": args.candidates,
+           "trained": {"worlds": env.worlds, **ENV, "episodes": args.episodes, "candidates": args.candidates,
                        "seed": args.seed, "reward": "default"}}
     args.out.write_text(json.dumps(out, indent=1) + "\n")
     print(f"wrote {args.out} (mean return {best_score:.1f}) in {time.perf_counter() - t0:.0f} s", file=sys.stderr)

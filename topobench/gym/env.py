@@ -172,7 +172,9 @@ class TopoMapEnv(gym.Env[dict[str, Any], np.int64]):
         # the template of each episode's trial; reset fills in the world and the seed
         self.spec_template = TrialSpec(world=self.worlds[0], strategy="gym-agent", manager=manager,
                                        manager_options=dict(manager_options or {}), stop=stop, features=fs)
-        prepare(self.spec_template, self.reg, agents=lambda s, r: (None, None))  # validates stop and features
+        stop_rule = prepare(self.spec_template, self.reg, agents=lambda s, r: (None, None))[0]  # stop, features
+        if stop_rule.limit < 1:  # a trial of no step is no episode: reset cannot end one
+            raise OptionError(f"stop rule {stop}: an episode needs a step limit of at least 1")
         self.max_degree, self.top_k = max_degree, top_k
         for ref in self.worlds:
             self._load(ref)
@@ -221,7 +223,10 @@ class TopoMapEnv(gym.Env[dict[str, Any], np.int64]):
         """Take a port (or HALT); returns ``obs, reward, terminated, truncated, info``."""
         if self._done:
             raise RuntimeError("the episode has ended: call reset() before step()")
-        a = int(action)
+        try:
+            a = int(action)
+        except (TypeError, ValueError):
+            a = -1
         if a != action or not 0 <= a <= self.max_degree:
             raise ValueError(f"action {action!r} is not in the action space Discrete({self.max_degree + 1})")
         robot = self._robot
@@ -278,7 +283,7 @@ class TopoMapEnv(gym.Env[dict[str, Any], np.int64]):
         best = f"best map {top[0].vertices} vertices, {top[0].pending} pending" if top else "no map"
         return f"step {self._robot.steps}: degree {self._obs.degree}, {len(self._belief)} held, {best}"
 
-    # -- for a caller that drives the robot itself -----------------------------------
+    # -- harness side -----------------------------------------------------------------
 
     @property
     def robot(self) -> Robot:
