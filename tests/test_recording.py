@@ -39,9 +39,9 @@ def test_run_record_writes_a_complete_recording(tmp_path):
     nodes = _column(rrd, "/world", "GraphNodes:node_ids", timeline=None)
     edges = _column(rrd, "/world", "GraphEdges:edges", timeline=None)
     assert len(nodes[0][1]) == 10 and len(edges[0][1]) == 12          # paper-10-1.2: 10 vertices, 12 edges
-    rank = _scalars(rrd, "true_rank")
-    assert rank[-1][1] == (res["rank"] or 0)
-    assert res["solved"] == (rank[-1][1] >= 1)
+    rank, held_flag = _scalars(rrd, "true_rank"), _scalars(rrd, "truth_held")
+    assert [s for s, _ in held_flag] == list(range(res["steps"] + 1))
+    assert res["solved"] == (held_flag[-1][1] == 1.0) and (rank[-1] == (res["steps"], res["rank"]) or not res["solved"])
     traversed = _column(rrd, "/world/traversed", "GraphEdges:edges")
     assert len(traversed[-1][1]) == 12 and traversed[-1][0] == res["cover_step"]
     events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
@@ -58,8 +58,10 @@ def test_the_rank_series_shows_the_truth_dropping_out(tmp_path):
     r = run_cli("run", "--world", "paper-10-1.6:0", "--strategy", "bft", "--seed", "1", "--record", str(rrd), "--json")
     res = r.json()
     assert res["status"] == "exhausted" and not res["solved"]
-    rank = _scalars(rrd, "true_rank")
-    assert rank[-1][1] == 0 and max(v for _, v in rank) >= 1
+    rank, held_flag = dict(_scalars(rrd, "true_rank")), dict(_scalars(rrd, "truth_held"))
+    assert held_flag[res["steps"]] == 0.0 and max(held_flag.values()) == 1.0
+    # a rank only while the truth is held: a lost truth is no point on the rank's axis
+    assert set(rank) == {s for s, flag in held_flag.items() if flag == 1.0} and min(rank.values()) >= 1
     events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
     assert any("dropped out" in e for e in events) and any("exhausted" in e for e in events)
     assert events[-1] == "trial ended: exhausted, not solved, the true map not held"
@@ -105,3 +107,88 @@ def test_compete_record_writes_the_files_its_option_asks_for(tmp_path):
     bad = run_cli("compete", str(comp), "--results", str(tmp_path / "r3.jsonl"), "--record", str(tmp_path / "x"),
                   "--record-only", "some")
     assert bad.code == 2 and "--record-only 'some'" in bad.err
+
+
+class _Spy:
+    """Counts the scalar batches a recorder sends, per series."""
+
+    def __init__(self, rec) -> None:
+        self.calls: dict[str, list[int]] = {}
+        send = rec.rec.send_columns
+
+        def spy(entity, indexes, columns):
+            self.calls.setdefault(entity.rsplit("/", 1)[1], []).append(len(indexes[0].as_arrow_array()))
+            return send(entity, indexes=indexes, columns=columns)
+
+        rec.rec.send_columns = spy
+
+
+def test_scalars_are_streamed_in_batches_while_the_trial_runs(tmp_path):
+    from topobench.harness.trial import run_trial
+    from topobench.protocols import TrialSpec
+    from topobench.recording import TrialRecorder
+
+    rec = TrialRecorder(tmp_path / "b.rrd", "batches", top_k=1, flush_steps=10, flush_seconds=float("inf"))
+    spy = _Spy(rec)
+    out = run_trial(TrialSpec(world="paper-10-1.2:1", stop="steps:35", seed=2), observer=rec)
+    assert out.result.steps == 35
+    assert spy.calls["held"] == [10, 10, 10, 6]  # steps 0..35: three batches during the walk, the rest at the end
+    assert [s for s, _ in _scalars(tmp_path / "b.rrd", "held")] == list(range(36))
+    rec.close()  # again: nothing more is sent
+    assert spy.calls["held"] == [10, 10, 10, 6]
+    names = _column(tmp_path / "b.rrd", "/metrics/true_rank", "SeriesLines:names", timeline=None)
+    assert names and names[0][1] == ["true map's rank"]
+
+
+def _rerun(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(Path(sys.executable).parent / "rerun"), *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_a_trial_killed_for_time_leaves_a_valid_recording_with_its_metrics(tmp_path):
+    """The contestant's HMA with N = 100 000 on a 100-node world cannot finish in 3 s:
+    the referee kills it; the recording (the referee's) is complete up to the end."""
+    rrd = tmp_path / "slow.rrd"
+    r = run_cli("run", "--world", "scale-100-1.2:0", "--manager-option", "n=100000", "--time-limit", "3",
+                "--record", str(rrd), "--json")
+    assert r.code == 1 and r.json()["status"] == "timeout", r.err
+    verify = _rerun("rrd", "verify", str(rrd))
+    assert verify.returncode == 0, verify.stderr
+    held = _scalars(rrd, "held")
+    assert held and held[-1][0] == r.json()["steps"] and len(held) == r.json()["steps"] + 1
+    events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
+    assert events[-1].startswith("trial ended: timeout")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_run_connect_streams_to_a_running_server(tmp_path):
+    import signal
+    import socket
+    import time
+
+    port = _free_port()
+    saved = tmp_path / "live.rrd"
+    server = subprocess.Popen([str(Path(sys.executable).parent / "rerun"), "--port", str(port), "--save", str(saved)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(200):  # until it listens
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.05)
+        r = run_cli("run", "--world", "paper-10-1.2:1", "--stop", "steps:30", "--connect",
+                    f"rerun+http://127.0.0.1:{port}/proxy", "--json")
+        assert r.code == 0, r.err
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(30)
+    assert [s for s, _ in _scalars(saved, "held")] == list(range(31))
+    both = run_cli("run", "--world", "ci-tiny:0", "--spawn", "--connect", "rerun+http://127.0.0.1:1/proxy")
+    assert both.code == 2 and "--spawn starts a viewer" in both.err

@@ -146,6 +146,9 @@ def run(
     save_log: Optional[Path] = typer.Option(None, "--save-log", help="write the observation log here"),
     record: Optional[Path] = typer.Option(None, "--record", help="write a rerun recording (.rrd) here"),
     record_top: int = typer.Option(3, "--record-top", min=0, help="hypotheses drawn in the recording"),
+    connect: Optional[str] = typer.Option(None, "--connect", help="stream the recording live to a rerun viewer or "
+                                          "server at this gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy)"),
+    spawn: bool = typer.Option(False, "--spawn", help="start a rerun viewer and stream the recording to it live"),
     time_limit: float = typer.Option(600.0, "--time-limit", min=0.001, help="wall-time limit of the trial, seconds"),
     memory_mb: int = typer.Option(2048, "--memory-mb", min=64, help="memory budget of the contestant, MB"),
     sandbox: str = typer.Option("auto", "--sandbox", envvar="TOPOBENCH_SANDBOX", help="how the contestant is confined: auto, bwrap or process"),
@@ -181,13 +184,20 @@ def run(
     cat.check_options("strategy", strategy, spec.strategy_options)
     cat.check_options("manager", manager, spec.manager_options)
     observer = None
-    if record is not None:
-        from .recording import TrialRecorder, recording_id
+    if spawn and connect is not None:
+        raise OptionError("--spawn starts a viewer to stream to; --connect names one already running: give one")
+    if record is not None or connect is not None or spawn:
+        from .recording import TrialRecorder, recording_id, spawn_viewer
 
-        observer = TrialRecorder(record, recording_id=recording_id(spec.model_dump_json()), top_k=record_top)
-    with ContestantPool(sandbox, memory_mb) as pool:
-        refereed = referee_trial(spec, Limits(time_limit, memory_mb, sandbox=sandbox),
-                                 cat.plugins_for(strategy, manager), pool, referee_registry(cat), observer)
+        observer = TrialRecorder(record, recording_id=recording_id(spec.model_dump_json()), top_k=record_top,
+                                 connect=spawn_viewer() if spawn else connect)
+    try:
+        with ContestantPool(sandbox, memory_mb) as pool:
+            refereed = referee_trial(spec, Limits(time_limit, memory_mb, sandbox=sandbox),
+                                     cat.plugins_for(strategy, manager), pool, referee_registry(cat), observer)
+    finally:
+        if observer is not None:
+            observer.close()
     outcome = refereed.outcome
     if refereed.stderr_tail and not as_json:
         err.print(f"the contestant's output ends:\n{refereed.stderr_tail}", markup=False, highlight=False)

@@ -11,11 +11,23 @@ processes record at once.  On the ``step`` sequence timeline:
   the edges traversed so far, logged only when one is added;
 * ``/hypotheses/<k>`` — the top-k retained hypotheses (default 3), each a graph
   of its own; pending gateways are small grey stub nodes ``v.p``;
-* ``/metrics/*`` scalars — hypotheses held, the top model's vertices and
-  pending gateways, theta of the top model (features on), and the true map's
-  rank (``0`` once it has dropped out of the retained set);
+* ``/metrics/*`` scalars, named and coloured — hypotheses held, the top
+  model's vertices and pending gateways, theta of the top model (features on),
+  ``truth_held`` (1 while the true map is among the retained hypotheses, else
+  0) and ``true_rank`` (its rank while held; no point once it has dropped
+  out, so a lost truth is never drawn as a rank);
 * ``/events`` text — a closed model first appears, the true map drops out,
   edge coverage is reached, the set is exhausted or recovered.
+
+**Streaming.**  The scalars are sent in batches while the trial runs — every
+:data:`FLUSH_STEPS` steps or :data:`FLUSH_SECONDS` seconds, whichever comes
+first — and the stream is flushed each time, so a viewer connected live
+(``run --connect URL`` or ``--spawn``) shows progress, and a recording whose
+process dies keeps everything up to its last flush.  The recorder lives in the
+referee, never in the contestant: a contestant killed for time or memory ends
+its trial (status ``timeout``/``oom``) and the recorder still writes the end
+and closes the file, footer included.  :meth:`TrialRecorder.close` is
+idempotent and runs on every path out of a trial.
 
 The truth-dependent series (rank, coverage) come from the harness's
 :class:`~topobench.harness.lineage.TrueLineage`, recorded beside the run; none
@@ -27,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -39,6 +52,14 @@ from .robot import Robot
 from .worlds.world import World
 
 TRAIL = 8
+#: the scalars go out at least every this many steps ...
+FLUSH_STEPS = 50
+#: ... and every this many seconds of a slow trial
+FLUSH_SECONDS = 1.0
+#: each series' name and colour in the viewer
+SERIES = {"held": ("hypotheses held", 0x4A90D9FF), "top_vertices": ("top model: vertices", 0x7ED321FF),
+          "top_pending": ("top model: pending gateways", 0xF5A623FF), "truth_held": ("true map held", 0x9013FEFF),
+          "true_rank": ("true map's rank", 0xD0021BFF), "theta": ("theta of the top model", 0x50E3C2FF)}
 _GREY, _BLUE, _ORANGE, _RED = 0x9E9E9EFF, 0x4A90D9FF, 0xF5A623FF, 0xD0021BFF
 _PENDING = 0xBDBDBDFF
 
@@ -98,20 +119,39 @@ def _layout(world: World) -> np.ndarray:
     return np.array([pos[v] for v in range(world.n)]) * 300.0
 
 
-class TrialRecorder:
-    """A :class:`~topobench.harness.trial.TrialObserver` that writes one ``.rrd``."""
+def spawn_viewer(port: int = 9876) -> str:
+    """Start a rerun viewer (``rerun`` from rerun-sdk) listening on ``port``; its gRPC URL."""
+    rr = _rr()
+    rr.RecordingStream("topobench-spawn").spawn(port=port, connect=False)
+    return f"rerun+http://127.0.0.1:{port}/proxy"
 
-    def __init__(self, path: str | Path, recording_id: str, top_k: int = 3) -> None:
+
+class TrialRecorder:
+    """A :class:`~topobench.harness.trial.TrialObserver` that writes one ``.rrd``
+    (``path``) and/or streams to a viewer or server at ``connect`` (a gRPC URL such
+    as ``rerun+http://127.0.0.1:9876/proxy``)."""
+
+    def __init__(self, path: str | Path | None, recording_id: str, top_k: int = 3, connect: str | None = None,
+                 flush_steps: int = FLUSH_STEPS, flush_seconds: float = FLUSH_SECONDS) -> None:
         rr = _rr()
         self.rr = rr
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(path) if path is not None else None
+        sinks = []
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(self.path)))
+        if connect is not None:
+            sinks.append(rr.GrpcSink(connect))
+        if not sinks:
+            raise ValueError("a recording needs a file or a viewer to connect to")
         self.top_k = top_k
         self.rec = rr.RecordingStream("topobench", recording_id=recording_id)
-        self.rec.save(str(self.path), default_blueprint=blueprint(top_k))
-        self.series: dict[str, list[float]] = {k: [] for k in ("held", "top_vertices", "top_pending", "true_rank",
-                                                               "theta")}
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(top_k))
+        self.series: dict[str, list[float]] = {k: [] for k in SERIES}
         self.steps: list[int] = []
+        self.flush_steps, self.flush_seconds = flush_steps, flush_seconds
+        self.flushed_at = time.monotonic()
+        self.closed = False
 
     # -- the observer interface ---------------------------------------------------
     def on_start(self, world: World, robot: Robot, manager: Any) -> None:
@@ -129,6 +169,8 @@ class TrialRecorder:
         self.closed_seen = False
         self.covered = False
         self.recoveries = 0
+        for name, (label, color) in SERIES.items():
+            rec.log(f"/metrics/{name}", rr.SeriesLines(names=[label], colors=[color]), static=True)
         rec.set_time("step", sequence=0)
         rec.log("/world", rr.GraphNodes(self.ids, positions=self.pos, labels=self.ids), static=True)
         rec.log("/world", rr.GraphEdges([(str(a), str(b)) for a, _, b, _ in world.edges()], graph_type="undirected"),
@@ -143,6 +185,21 @@ class TrialRecorder:
         rr, rec = self.rr, self.rec
         rec.set_time("step", sequence=robot.steps)
         rec.log("/events", rr.TextLog(end_event(result), level="INFO"))
+        self.close()
+
+    def close(self) -> None:
+        """Send the scalars not yet sent, flush and close the stream (the file gets
+        its footer); again, nothing."""
+        if self.closed:
+            return
+        self.closed = True
+        self._send_series()
+        self.rec.flush()
+        self.rec.disconnect()
+
+    def _send_series(self) -> None:
+        """The scalars gathered since the last batch, as columns (one call per series)."""
+        rr, rec = self.rr, self.rec
         steps = np.asarray(self.steps, dtype=np.int64)
         for name, values in self.series.items():
             arr = np.asarray(values, dtype=float)
@@ -150,8 +207,9 @@ class TrialRecorder:
             if keep.any():
                 rec.send_columns(f"/metrics/{name}", indexes=[rr.TimeColumn("step", sequence=steps[keep])],
                                  columns=rr.Scalars.columns(scalars=arr[keep]))
-        rec.flush()
-        rec.disconnect()
+            values.clear()
+        self.steps.clear()
+        self.flushed_at = time.monotonic()
 
     # -- internals ----------------------------------------------------------------
     def _step(self, step: int, robot: Robot, manager: Any) -> None:
@@ -186,8 +244,12 @@ class TrialRecorder:
         self.series["held"].append(held)
         self.series["top_vertices"].append(top["vertices"] if top else math.nan)
         self.series["top_pending"].append(top["pending"] if top else math.nan)
-        self.series["true_rank"].append(rank if rank is not None else 0)
+        self.series["truth_held"].append(0.0 if rank is None else 1.0)
+        self.series["true_rank"].append(math.nan if rank is None else rank)
         self.series["theta"].append(top["theta"] if top and top.get("theta") is not None else math.nan)
+        if len(self.steps) >= self.flush_steps or time.monotonic() - self.flushed_at >= self.flush_seconds:
+            self._send_series()
+            rec.flush()
         if rank is None and not self.truth_lost:
             self.truth_lost = True
             rec.log("/events", rr.TextLog(f"step {step}: the true map dropped out of the retained set", level="WARN"))

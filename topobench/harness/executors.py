@@ -140,6 +140,9 @@ def run_one(task: Task, limits: Limits, record: Record, pool: "ContestantPool | 
         return referee_trial(task.spec, limits, tuple(sorted(task.plugins)), pool, reg, observer, batch).payload()
     except OptionError as exc:
         return {**TrialResult(status="error", reason=str(exc)).model_dump(mode="json"), "peak_rss": None}
+    finally:
+        if observer is not None:
+            observer.close()  # a complete file (footer) whatever ended the trial
 
 
 def run_batch(tasks: Iterable[Task], limits: Limits, records: dict[str, Record],

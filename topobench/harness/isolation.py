@@ -168,7 +168,11 @@ def _child(conn: Any, spec_json: str, memory_mb: int, err_path: str, record: tup
                 from ..recording import TrialRecorder
 
                 observer = TrialRecorder(record[0], recording_id=record[1], top_k=record[2])
-            outcome = run_trial(spec, observer=observer)
+            try:
+                outcome = run_trial(spec, observer=observer)
+            finally:
+                if observer is not None:
+                    observer.close()
             if outcome.traceback:
                 sys.stderr.write(outcome.traceback)
             payload = outcome.result.model_dump(mode="json")

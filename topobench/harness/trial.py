@@ -165,7 +165,11 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
         status, reason, tb = _fail(exc, f"manager {spec.manager!r}")
     belief = Belief(manager.ranked, lambda: manager.held)
     if observer is not None:
-        observer.on_start(world, robot, manager)
+        try:  # the observer asks the manager too: a refereed one can fail (time) in its answers
+            observer.on_start(world, robot, manager)
+        except TrialFault as exc:
+            if status == "ok":
+                status, reason, tb = _fail(exc, f"manager {spec.manager!r}")
     while status == "ok" and continues(stop, robot):
         try:
             raw = strategy.act(obs, belief)
@@ -190,7 +194,11 @@ def run_trial(spec: TrialSpec, reg: Registry | None = None, world: World | None 
             break
         belief.invalidate()
         if observer is not None:
-            observer.on_step(robot.steps, action, obs, robot, manager)
+            try:
+                observer.on_step(robot.steps, action, obs, robot, manager)
+            except TrialFault as exc:  # as above: the manager's failure, met while recording
+                status, reason, tb = _fail(exc, f"manager {spec.manager!r}")
+                break
         if manager.status == "exhausted":
             status, reason = "exhausted", f"the hypothesis set died out at step {robot.steps}"
     result, ranked = score_trial(spec, stop, world, robot, manager, status, halted, reason, t0)
