@@ -155,7 +155,8 @@ def test_a_trial_killed_for_time_leaves_a_valid_recording_with_its_metrics(tmp_p
     verify = _rerun("rrd", "verify", str(rrd))
     assert verify.returncode == 0, verify.stderr
     held = _scalars(rrd, "held")
-    assert held and held[-1][0] == r.json()["steps"] and len(held) == r.json()["steps"] + 1
+    steps = r.json()["steps"]  # the last step's update may be the one that timed out: unrecorded
+    assert steps > 0 and [s for s, _ in held] == list(range(len(held))) and len(held) in (steps, steps + 1)
     events = [t[0] for _, t in _column(rrd, "/events", "TextLog:text")]
     assert events[-1].startswith("trial ended: timeout")
 
