@@ -149,3 +149,17 @@ def test_export_round_trips_through_csv_and_parquet(tmp_path):
     missing = run_cli("results", "export", str(tmp_path / "nope.jsonl"), "--format", "csv")
     assert missing.code == 2 and "no such file" in missing.err
     assert copy.read_bytes() == STANDARD.read_bytes()
+
+
+def test_the_worked_example_in_docs_api_md_shows_what_the_committed_results_give():
+    doc = (ROOT / "docs" / "api.md").read_text()
+    t = topobench.load_results(STANDARD)
+    assert f"{t.shape}" in doc
+    s = t[t.track == "strategies"]
+    for entry, value in s.groupby("entry")["top_equivalent"].mean().round(2).items():
+        assert f"{entry:<14} {value:.2f}" in doc, entry
+    for entry, value in s.groupby("entry")["cover_step"].median().items():
+        assert f"{entry:<14}{value:>6.1f}" in doc, entry
+    r = topobench.run("paper-10-1.6:3", "lbe", "hma", manager_options={"n": 100})
+    assert f"{(r.status, r.solved, r.rank, r.steps, r.max_hypotheses)}" in doc
+    assert f"{len(STANDARD.read_text().splitlines())}, 'bft')" in doc
