@@ -11,6 +11,7 @@ joined to a folder.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from typing import Annotated
 
 from pydantic import AfterValidator, StrictStr
@@ -26,16 +27,21 @@ def is_name(text: object) -> bool:
     return isinstance(text, str) and _NAME.fullmatch(text) is not None
 
 
-def _check(text: str) -> str:
-    if not is_name(text):
-        from .errors import clip
+def _checker(test: Callable[[object], bool], refusal: str) -> Callable[[str], str]:
+    """A pydantic after-validator: ``text`` when ``test`` passes, else a ValueError
+    saying ``<text> <refusal>``."""
+    def check(text: str) -> str:
+        if not test(text):
+            from .errors import clip
 
-        raise ValueError(f"{clip(text)} is not a name (a name has {NAME_RULE})")
-    return text
+            raise ValueError(f"{clip(text)} {refusal}")
+        return text
+
+    return check
 
 
 #: a pydantic string field holding such a name
-Name = Annotated[StrictStr, AfterValidator(_check)]
+Name = Annotated[StrictStr, AfterValidator(_checker(is_name, f"is not a name (a name has {NAME_RULE})"))]
 
 #: what a row label may hold inside its brackets: ``k=v`` pairs of option names and
 #: scalar values (numbers, true/false/null, plain words) joined by ``,``
@@ -51,14 +57,6 @@ def is_label(text: object) -> bool:
     return isinstance(text, str) and _LABEL.fullmatch(text) is not None
 
 
-def _check_label(text: str) -> str:
-    if not is_label(text):
-        from .errors import clip
-
-        raise ValueError(f"{clip(text)} is not an entry label (a label is {LABEL_RULE})")
-    return text
-
-
 #: a pydantic string field holding a row label (a name, or a name with its options); safe
 #: in a file name, since it names recordings
-Label = Annotated[StrictStr, AfterValidator(_check_label)]
+Label = Annotated[StrictStr, AfterValidator(_checker(is_label, f"is not an entry label (a label is {LABEL_RULE})"))]
