@@ -71,11 +71,11 @@ def test_it_competes(tmp_path):
     comp.write_text(json.dumps({
         "name": "tiny", "version": "1", "description": "the tabular policy on two tiny worlds", "seed": 3,
         "time_limit_s": 60, "memory_mb": 1024, "rank_by": "top_equivalent",
-        "tracks": [{"name": "halting", "entries": ["lbe"],  # --entry enters the plugin all the same
+        "tracks": [{"name": "halting", "entries": ["lbe"],  # --entry --only: the plugin instead
                     "suites": [{"suite": "ci-tiny", "worlds": 2}],
                     "manager": "hma", "manager_options": {"n": 20}, "stop": "halt:300"}]}))
     res = tmp_path / "r.jsonl"
-    r = _topobench("compete", str(comp), "--entry", "tabular-policy", "--results", str(res), "--out",
+    r = _topobench("compete", str(comp), "--entry", "tabular-policy", "--only", "--results", str(res), "--out",
                    str(tmp_path / "lb"), "--workers", "1", cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     records = [json.loads(line) for line in res.read_text().splitlines()]
