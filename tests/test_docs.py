@@ -371,8 +371,10 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (readme, "**hypothesis #1..#k** (top right, `--record-top`, default 3)",
          lambda: _default(cli.run, "record_top") == 3 == _default(cli.compete, "record_top")
          and 'name=f"hypothesis #{k + 1}"' in inspect.getsource(recording)),
-        (readme, "rank (0 once it has dropped out", lambda: 'append(rank if rank is not None else 0)'
+        (readme, "*true map held* (1 or 0)", lambda: '"truth_held"].append(0.0 if rank is None else 1.0)'
          in inspect.getsource(recording)),
+        (readme, "in batches (every 50 steps or every second)",
+         lambda: recording.FLUSH_STEPS == 50 and recording.FLUSH_SECONDS == 1.0),
         (readme, "Table I, Fig. 13 and Table III", lambda: fig(13)),
         (readme, "Fig. 13 uses the suites `paper-20-1.2` and `paper-40-1.2` besides the 10- and 30-node ones, doubles "
                  "N from 1 up to 32 768",
