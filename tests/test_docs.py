@@ -332,6 +332,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
 
     strategies, managers, halting = (_standard_track(t) for t in ("strategies", "managers", "halting"))
     paper = load_competition("paper")
+    scale = load_competition("scale")
     ci = CI_LEVEL == 0.95
     hma_n = strategies.manager == "hma" and strategies.manager_options == {"n": 100}
     fig = lambda n: f"fig{n}" in EXPERIMENTS  # noqa: E731 - a citation of the paper's figure we reproduce
@@ -367,6 +368,12 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (readme, "(100 worlds per density, 10- and 30-node graphs)",
          lambda: {(len(load_builtin_suite(s.suite)), load_builtin_suite(s.suite)[0].n)
                   for t in paper.tracks for s in t.suites if s.worlds is None} == {(100, 10), (100, 30)}),
+        (readme, "every strategy but\nBFET with HMA N = 10 000".replace("\n", " "),
+         lambda: [(t.manager, t.manager_options, t.stop.split(":")[0], t.exclude) for t in scale.tracks]
+         == [("hma", {"n": 10_000}, "cover", ["bfet"])]),
+        (readme, "(100 Delaunay worlds each, of 50 and of 100 nodes)",
+         lambda: [(len(load_builtin_suite(s.suite)), load_builtin_suite(s.suite)[0].n, s.worlds)
+                  for s in scale.tracks[0].suites] == [(100, 50, None), (100, 100, None)]),
         (readme, "its last 8 vertices", lambda: recording.TRAIL == 8),
         (readme, "**hypothesis #1..#k** (top right, `--record-top`, default 3)",
          lambda: _default(cli.run, "record_top") == 3 == _default(cli.compete, "record_top")
