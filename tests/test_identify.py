@@ -205,7 +205,7 @@ PINNED = {  # content hashes before identifiability was added to the manifest: u
     "paper-10-1.4": "cbe3b56de82a2cd3", "paper-10-1.6": "b02547a5192fe111", "paper-10-1.8": "a057f2fd654b22a8",
     "paper-10-2.0": "248d64d77344e2b5", "paper-20-1.2": "6fca2a6d90e12af9", "paper-30-1.2": "1fb0f0c6f7d0899b",
     "paper-30-1.4": "632a7591633c5493", "paper-30-1.6": "37e93fd6a79dfecb", "paper-40-1.2": "37eabeaa5bd72867",
-    "paper-50-1.2": "76352ab3658a804f",
+    "paper-50-1.2": "76352ab3658a804f", "scale-50-1.2": "85b7ad8d7d7c7b0a", "scale-100-1.2": "d269ce69a56b4741",
 }
 
 
