@@ -319,3 +319,23 @@ def test_committed_results_still_render(tmp_path):
     assert r.code == 0, r.err
     md = (tmp_path / "paper.md").read_text()
     assert "## Track strategies, overall standing" in md and "## Track managers, suite `paper-10-1.6`" in md
+
+
+def test_the_scale_findings_in_the_docs_are_the_committed_boards():
+    """docs/leaderboard.md quotes the committed scale board: each solved fraction and
+    interval, and the unsolved trials' breakdown, as the results give them."""
+    doc = (ROOT / "docs" / "leaderboard.md").read_text()
+    board = json.loads((ROOT / "leaderboards" / "scale.json").read_text())
+    for suite, rows in board["tracks"]["strategies"].items():
+        for r in rows:
+            lo, hi = r["solved_ci"]
+            assert f"{r['solved']:.2f} [{lo:.2f}, {hi:.2f}]" in doc, (suite, r["entry"])
+    recs = list(ResultsStore(ROOT / "leaderboards" / "scale.results.jsonl").values())
+    assert len(recs) == 800 and {x["entry"] for x in recs} == {"bft", "lbe", "random-walk", "infogain"}
+    unsolved = [x["result"] for x in recs if not x["result"]["solved"]]
+    died = sum(x["status"] == "exhausted" for x in unsolved)
+    capped = sum(x["capped"] for x in unsolved)
+    assert f"Of the {len(unsolved)} unsolved trials" in doc and f"* {died} lost their whole hypothesis set" in doc
+    assert f"* {capped} BFT walks hit the step cap" in doc
+    assert f"* {len(unsolved) - died - capped} reached coverage" in doc
+    assert {x["result"]["status"] for x in recs} <= {"ok", "exhausted"}

@@ -34,8 +34,9 @@ from helpers import ROOT, run_cli
 from test_leaderboard import rec as hand_rec
 
 SITE = ROOT / "leaderboards" / "site"
-COMMITTED = ("standard", "paper")
+COMMITTED = ("standard", "paper", "scale")
 REGENERATE = ("topobench leaderboard leaderboards/standard.results.jsonl leaderboards/paper.results.jsonl "
+              "leaderboards/scale.results.jsonl "
               "--html leaderboards/site")
 HOSTILE = "<script>window.pwned=1</script>"
 HOSTILE_REASON = '</td></tr></table><img src=x onerror="window.pwned=2"><script>window.pwned=3</script>'
