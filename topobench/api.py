@@ -71,22 +71,29 @@ def run(world: Any, strategy: Any = "lbe", manager: Any = "hma", *, strategy_opt
     from .plugins import registry
 
     ref, w = as_world(world)
-    names = {k: v if isinstance(v, str) else type(v).__name__ for k, v in (("s", strategy), ("m", manager))}
-    spec = TrialSpec(world=ref, strategy=names["s"], strategy_options=strategy_options or {}, manager=names["m"],
-                     manager_options=manager_options or {}, stop=stop,
+    spec = TrialSpec(world=ref, strategy=_name(strategy), strategy_options=strategy_options or {},
+                     manager=_name(manager), manager_options=manager_options or {}, stop=stop,
                      features=None if features is None else FeatureSettings(**features), seed=seed)
-    agents = None
-    if not (isinstance(strategy, str) and isinstance(manager, str)):
-        reg = registry()
+    if isinstance(strategy, str) and isinstance(manager, str):
+        return run_trial(spec, world=w).result
+    reg = registry()
+    return run_trial(spec, world=w, agents=lambda _stop, _robot: (
+        _agent(reg, "strategy", strategy, spec.strategy_options),
+        _agent(reg, "manager", manager, spec.manager_options))).result
 
-        def agents(_stop: Any, _robot: Any) -> tuple[Any, Any]:
-            s = strategy if not isinstance(strategy, str) else reg.get("strategy", strategy).create(
-                reg.get("strategy", strategy).make_options(spec.strategy_options))
-            m = manager if not isinstance(manager, str) else reg.get("manager", manager).create(
-                reg.get("manager", manager).make_options(spec.manager_options))
-            return s, m
 
-    return run_trial(spec, world=w, agents=agents).result
+def _name(agent: Any) -> str:
+    """What the spec (and error messages) call a strategy or manager: its name, or its class's."""
+    return agent if isinstance(agent, str) else type(agent).__name__
+
+
+def _agent(reg: Any, kind: str, agent: Any, options: dict[str, Any]) -> Any:
+    """The object itself, or the registered entry ``agent`` built with ``options`` (as
+    :func:`~topobench.harness.trial.prepare` builds it)."""
+    if not isinstance(agent, str):
+        return agent
+    entry = reg.get(kind, agent)
+    return entry.create(entry.make_options(options))
 
 
 def compete(competition: str | Path, *, results: str | Path | None = None, out: str | Path | None = None,

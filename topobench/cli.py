@@ -509,10 +509,9 @@ def results_export(
     """Write a results file as a flat table: one row per trial, the same typed
     columns for every record (the columns of `topobench.load_results`)."""
     from .paths import check_output_file
-    from .results_table import FORMATS, export
+    from .results_table import check_format, export
 
-    if fmt not in FORMATS:
-        raise OptionError(f"--format {fmt!r}: use one of {', '.join(FORMATS)}")
+    check_format(fmt)  # before the output check: the target's suffix comes from it
     target = out_file or results.with_suffix("." + fmt)
     check_output_file(target, "--out")
     if target.resolve() == results.resolve():

@@ -191,6 +191,12 @@ def _csv_text(value: Any) -> Any:
     return value
 
 
+def check_format(fmt: str) -> None:
+    """An :class:`OptionError` unless ``fmt`` is an export format."""
+    if fmt not in FORMATS:
+        raise OptionError(f"--format {fmt!r}: use one of {', '.join(FORMATS)}")
+
+
 def export(path: Path, out: Path, fmt: str) -> int:
     """Write the flat table of ``path`` to ``out`` as ``csv`` or ``parquet``; the row count.
 
@@ -199,19 +205,18 @@ def export(path: Path, out: Path, fmt: str) -> int:
     ``true``/``false``, JSON columns their JSON text.  Parquet: the typed schema
     of :func:`columns` (needs pyarrow).  The file is written whole, then renamed
     into place, so a failed export never leaves half a table."""
-    if fmt not in FORMATS:
-        raise OptionError(f"--format {fmt!r}: use one of {', '.join(FORMATS)}")
+    check_format(fmt)
     if fmt == "parquet":
         _need("pyarrow", "--format parquet")
     kind, rows = flat_rows(read_records(path))
     tmp = out.with_name(f".{out.name}.partial")
     try:
         if fmt == "csv":
+            names = [c for c, _ in columns(kind)]
             with tmp.open("w", newline="", encoding="utf-8") as fh:
                 w = csv.writer(fh)
-                w.writerow([c for c, _ in columns(kind)])
-                for r in rows:
-                    w.writerow([_csv_text(r[c]) for c, _ in columns(kind)])
+                w.writerow(names)
+                w.writerows([_csv_text(r[c]) for c in names] for r in rows)
         else:
             import pyarrow.parquet as pq
 
@@ -227,6 +232,7 @@ def read_csv(path: Path, kind: str = "competition") -> list[dict[str, Any]]:
     """The rows of an exported CSV, typed back by the column layout (the inverse of
     :func:`export`'s CSV, for checking a round trip without pandas)."""
     parse = {"bool": lambda s: s == "true", "int": int, "uint": int, "float": float, "str": str, "json": str}
+    cols = columns(kind)
     with path.open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    return [{c: (None if r[c] == "" else parse[t](r[c])) for c, t in columns(kind)} for r in rows]
+    return [{c: (None if r[c] == "" else parse[t](r[c])) for c, t in cols} for r in rows]
