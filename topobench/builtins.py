@@ -1,4 +1,10 @@
-"""The built-in entries, registered through the same hooks as any plugin."""
+"""The built-in entries, registered through the same hooks as any plugin.
+
+Registering them imports no engine: the managers' options models live in
+:mod:`.mapping.options` and a manager's engine (numba and its compiled kernels)
+is imported when one is first built.  Every CLI start and every sandboxed plugin
+discovery loads the built-ins, so this keeps ``topobench list`` and discovery
+light (about a second less CPU per plugin discovered)."""
 
 from __future__ import annotations
 
@@ -6,7 +12,7 @@ from functools import partial
 from typing import Any
 
 from .hookspecs import hookimpl
-from .mapping.managers import MANAGER_OPTIONS, make_manager
+from .mapping.options import MANAGER_OPTIONS
 from .strategies import BUILTIN_STRATEGIES
 from .suites import builtin_suite_names, load_builtin_suite
 
@@ -28,10 +34,17 @@ def register_strategies(register: Any) -> None:
         register(name, cls, options=cls.Options, description=_STRATEGY_DOCS[name])
 
 
+def _make_manager(name: str, options: Any) -> Any:
+    """Build manager ``name``: the engines are imported here, on first use."""
+    from .mapping.managers import make_manager
+
+    return make_manager(name, options)
+
+
 @hookimpl
 def register_managers(register: Any) -> None:
     for name, model in MANAGER_OPTIONS.items():
-        register(name, partial(make_manager, name), options=model, description=_MANAGER_DOCS[name])
+        register(name, partial(_make_manager, name), options=model, description=_MANAGER_DOCS[name])
 
 
 @hookimpl

@@ -24,74 +24,28 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel
 
-from ..errors import OptionError
 from ..protocols import Observation
 from .fast import FastEngine
 from .policy import KEEP_ALL, KEEP_DST, KEEP_TOP_N, Policy
+from .options import MANAGER_OPTIONS, MAX_RECOVER_N, NO_PLANAR, DSTOptions, FullOptions, HMAOptions, check_engine
 from .reference import ReferenceEngine
-from .theta import Dispersion
 
-MAX_RECOVER_N = 1 << 20
+#: the options models are defined in :mod:`.options` (no engine imported) and re-exported here
+__all__ = ["ENGINES", "MANAGER_OPTIONS", "MAX_RECOVER_N", "NO_PLANAR", "DSTOptions", "FullOptions", "HMAOptions",
+           "TreeManager", "check_engine", "engine_class", "make_manager", "policy_for", "replay"]
+
 ENGINES = {"fast": FastEngine, "reference": ReferenceEngine}
-#: engines without the planarity test yet
-NO_PLANAR: frozenset[str] = frozenset()
-
-
-def check_engine(name: str, planar: bool) -> None:
-    """Refuse a setting engine ``name`` cannot carry out (``planar`` without the genus
-    test) rather than let it silently ignore part of the policy."""
-    if planar and name in NO_PLANAR:
-        raise OptionError(f"planar=true is not yet supported by the {name} engine; use engine=reference")
 
 
 def engine_class(name: str, policy: Policy) -> Any:
     """The engine ``name``, checked against ``policy`` (:func:`check_engine`)."""
     check_engine(name, policy.planar)
     return ENGINES[name]
-
-
-class _Common(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    engine: Literal["fast", "reference"] = Field("fast", description="fast (numba rows) or reference (plain Python)")
-    multigraph: bool = Field(False, description="allow self-loops and parallel edges in hypotheses")
-    w1: float = Field(1e6, gt=0, description="ranking weight on 1/vertices")
-    w2: float = Field(1.0, ge=0, description="ranking weight on 1/(pending+1)")
-    planar: bool = Field(False, description="never keep a hypothesis whose known part has positive genus: for "
-                         "worlds known to be planar (loses the truth of one that is not); engine=reference for now")
-
-    @model_validator(mode="after")
-    def _engine_can(self) -> "_Common":
-        # an OptionError (not a ValueError) passes through pydantic as the one-line message it is
-        check_engine(self.engine, self.planar)
-        return self
-
-
-class FullOptions(_Common):
-    cap: int = Field(100_000, ge=1, description="most hypotheses a level may hold before the run stops with an error")
-
-
-class DSTOptions(_Common):
-    gamma: float = Field(1.05, ge=1.0, description="threshold slope: prune models larger than gamma*s + c")
-    c: float = Field(2.0, ge=0.0, description="threshold offset")
-    smallest: Literal["held", "level"] = Field(
-        "held", description="s is the smallest model held before the observation (held: reproduces the paper's "
-        "Table I) or the smallest candidate after it (level: keeps one more vertex of slack)")
-    cap: int = Field(100_000, ge=1, description="most hypotheses a level may hold before the run stops with an error")
-
-
-class HMAOptions(_Common):
-    n: int = Field(100, ge=1, le=MAX_RECOVER_N, description="hypotheses kept per level (N); at most MAX_RECOVER_N")
-    use_features: bool = Field(False, description="rank with the feature agreement metric theta")
-    omega: float = Field(2.0, gt=0, description="prune candidates with theta above omega")
-    dispersion: Dispersion = Field(
-        "trace", description="the norm of each vertex's feature covariance in theta: trace (the paper's numbers "
-        "fit it), spectral (largest eigenvalue) or frobenius")
-    recover: bool = Field(False, description="when the set dies out, re-run the log with 2N and carry on")
 
 
 def policy_for(kind: str, opts: BaseModel) -> Policy:
@@ -300,4 +254,3 @@ def make_manager(kind: str, options: BaseModel) -> TreeManager:
                        recover=bool(getattr(options, "recover", False)))
 
 
-MANAGER_OPTIONS: dict[str, type[BaseModel]] = {"full": FullOptions, "dst": DSTOptions, "hma": HMAOptions}

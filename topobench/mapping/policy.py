@@ -29,7 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from .theta import Dispersion, dispersion_code
+from .options import Dispersion
+from .theta import dispersion_code
 
 KEEP_TOP_N, KEEP_DST, KEEP_ALL = 0, 1, 2
 

@@ -29,13 +29,11 @@ single implementation both engines call, so their thetas agree to the bit.
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
 from numba import njit
 
-#: a dispersion norm's name (the manager option ``dispersion``)
-Dispersion = Literal["trace", "spectral", "frobenius"]
+from .options import DISPERSIONS
+
 
 
 @njit(cache=True)
@@ -82,8 +80,6 @@ def largest_eigenvalue(a: np.ndarray) -> float:
     return best
 
 
-#: the dispersion norms by name, in the order of their codes
-DISPERSIONS = ("trace", "spectral", "frobenius")
 TRACE, SPECTRAL, FROBENIUS = 0, 1, 2
 
 

@@ -38,12 +38,24 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import WorldError
-from ..mapping.genus import world_genus
-from ..worlds.generators import generate
 from ..worlds.world import World, WorldSpec
 
 SUITE_VERSION = "1"
 DATA = Path(__file__).parent / "data"
+
+
+# The generators (scipy) and the genus (numba) are imported when first needed: loading a
+# shipped suite reads its JSON and needs neither, and every CLI start registers the suites.
+def generate(family: str, seed: int | list[int], **params: Any) -> World:
+    from ..worlds.generators import generate as _generate
+
+    return _generate(family, seed, **params)
+
+
+def world_genus(world: World) -> int:
+    from ..mapping.genus import world_genus as _world_genus
+
+    return _world_genus(world)
 
 
 @dataclass(frozen=True)

@@ -22,15 +22,17 @@ import json
 import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import networkx as nx
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr, ValidationError
 
 from ..errors import WorldError
 from ..jsonio import FiniteFloat, first_error
 from ..protocols import MAX_FEATURE_ABS, MAX_FEATURES, FeatureValue
+
+if TYPE_CHECKING:  # networkx is imported by the conversions (.interop) that use it
+    import networkx as nx
 
 #: most vertices a world may have (the loader's checks are linear; this bounds memory)
 MAX_VERTICES = 1_000_000
