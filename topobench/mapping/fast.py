@@ -189,9 +189,12 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
     computed, all the trace reads.  Each vertex's smallest and second smallest
     pair dispersions are kept with the row (``lam[h, 1:]``, see
     :func:`_assign_features`), so the minimum without ``w`` costs O(1), not
-    O(nv): theta of a candidate is O(nv) instead of O(nv^2).  The minimum of a
-    set of floats does not depend on the order it is taken in, so it is the
-    same number as the reference engine's loop over the pairs."""
+    O(nv): theta of a candidate is O(nv) instead of O(nv^2), in one pass over
+    the other vertices (their new pair dispersions, ``w``'s smallest and the
+    largest ``Lambda_j`` together: each vertex's statistics are read once).
+    The minimum and maximum of a set of floats do not depend on the order they
+    are taken in, so they are the same numbers as the reference engine's loops
+    over the pairs."""
     m = f.shape[0]
     full = norm != TRACE
     k = nv + 1 if w == nv else nv
@@ -212,6 +215,8 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
     newlam[0] = dispersion_into(nw, sw, Sw, norm, cov)
     if k == 1:
         return 1.0
+    mw = np.inf  # w's smallest pair dispersion
+    mv = -np.inf  # the largest Lambda_i over the other vertices
     for j in range(nv):
         if j == w:
             continue
@@ -222,19 +227,16 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
                     Su[a, b] = Sw[a, b] + fout[h, j, a, b]
             else:
                 Su[a, a] = Sw[a, a] + fout[h, j, a, a]
-        newpair[j] = dispersion_into(nw + cnt[h, j], su, Su, norm, cov)
-    best = newlam[0] / min_excluding(newpair, nv, w)
-    for i in range(nv):
-        if i == w:
-            continue
-        mn = newpair[i]
-        other = lam[h, 2, i] if lam[h, 3, i] == w else lam[h, 1, i]  # the smallest over j != i, w
-        if other < mn:
-            mn = other
-        val = lam[h, 0, i] / mn
-        if val > best:
-            best = val
-    return best
+        pj = dispersion_into(nw + cnt[h, j], su, Su, norm, cov)
+        newpair[j] = pj
+        if pj < mw:
+            mw = pj
+        other = lam[h, 2, j] if lam[h, 3, j] == w else lam[h, 1, j]  # the smallest over j's pairs but w's
+        val = lam[h, 0, j] / (other if other < pj else pj)
+        if val > mv:
+            mv = val
+    best = newlam[0] / mw
+    return mv if mv > best else best
 
 
 @njit(cache=True, inline="always")
@@ -270,16 +272,7 @@ def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x):
 
 
 @njit(cache=True)
-def min_excluding(a: np.ndarray, n: int, skip: int) -> float:
-    mn = np.inf
-    for j in range(n):
-        if j != skip and a[j] < mn:
-            mn = a[j]
-    return mn
-
-
-@njit(cache=True)
-def _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp):
+def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp):
     """Pass 1: score every candidate of every parent as blocks; returns the block count.
     Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank."""
     b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
