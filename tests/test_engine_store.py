@@ -225,6 +225,42 @@ def test_chunk_counts_stay_exact_along_random_walks(seed, n, steps, sigma):
         _check_chunks(eng)
 
 
+def _check_row_masks(eng: FastEngine) -> None:
+    """Each held row's own pending mask (``pmask``) has a bit set for exactly
+    its vertices with a pending port (bits past the model are never read)."""
+    from topobench.mapping.fast import PBITS, PENDING
+
+    st = eng.store
+    for row in eng.slot:
+        nv = int(st.hdr[row, 0])
+        recs = st.records(int(row), nv)
+        for v in range(nv):
+            has_pending = bool((recs[v, 1: 1 + recs[v, 0]] == PENDING).any())
+            assert bool((int(st.pmask[row, v // PBITS]) >> (v % PBITS)) & 1) == has_pending
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([3, 40, 400]), steps=st.integers(5, 120),
+       sigma=st.sampled_from([None, 6.0]), planar=st.booleans())
+def test_row_pending_masks_match_the_records_along_random_walks(seed, n, steps, sigma, planar):
+    """The row masks that join targets are found from stay exact through copies,
+    joins, new vertices and the store's growth and compaction (models past 32
+    vertices span several words), and the ranked set is the reference engine's."""
+    world = generate("delaunay", seed, n=30, ratio=1.3)
+    _, obs, acts = random_log(world, steps, seed, sigma=sigma)
+    pol = Policy(n=n, use_features=sigma is not None, planar=planar)
+    feats = (lambda o: None) if sigma is None else (lambda o: np.asarray(o.features))
+    eng = FastEngine(pol, obs[0].degree, feats(obs[0]))
+    ref = ReferenceEngine(pol, obs[0].degree, feats(obs[0]))
+    for a, o in zip(acts, obs[1:]):
+        if not len(eng):
+            break
+        eng.step(a, o.degree, feats(o))
+        ref.step(a, o.degree, feats(o))
+        _check_row_masks(eng)
+    assert eng.export() == ref.export()
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), n=st.sampled_from([1, 5, 30, 300]), steps=st.integers(1, 80),
        sigma=st.sampled_from([None, 4.0]), keep=st.sampled_from(["hma", "dst"]))

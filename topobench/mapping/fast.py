@@ -12,8 +12,11 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
   ``8k .. 8k+7`` of row ``h``; a record is the vertex's degree, then for each
   port the one joined to it encoded ``w * STRIDE + s``, ``PENDING`` (-1) for a
   pending gateway, ``ABSENT`` (-2) past the degree; after the eight records,
-  a mask of those with a pending port, so that finding join targets skips
-  the (most) vertices that have none.  A copied child shares all
+  a mask of those with a pending port.  ``pmask[h]`` holds the same bits for
+  row ``h``'s whole model (:data:`PBITS` vertices a word, in the row: a copy
+  takes its parent's), and finding join targets reads it, so it skips the
+  (most) vertices that have none without touching their chunks, which at
+  N = 100 000 were a cache miss each.  A copied child shares all
   its parent's chunks and pays only for the one or two it changes, so the
   bytes held per hypothesis follow what the hypotheses do not share, not
   their size (at N = 1000 on a 50-node world, models of 200 vertices at the
@@ -64,6 +67,7 @@ PENDING = -1
 ABSENT = -2
 FOLLOW, JOIN, NEW = 0, 1, 2
 CHUNK = 8  #: vertex records per chunk
+PBITS = 32  #: vertices per word of a row's pending mask (``pmask``, uint32 words: 4 bytes a row per 32 vertices)
 H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
 
 # ``ip``: the engine's integer state and the policy's integer settings, read and written by the kernels
@@ -102,8 +106,9 @@ def _is_neighbour(pool, ctab, h, v, dv, w, rs):
 
 
 @njit(cache=True, inline="always")
-def _mark(pool, c, v, rs):
-    """Set or clear vertex ``v``'s bit in its chunk ``c``'s pending mask (its last entry)."""
+def _mark(pool, pmask, h, c, v, rs):
+    """Set or clear vertex ``v``'s bit in its chunk ``c``'s pending mask (its last
+    entry) and in row ``h``'s own (``pmask[h]``)."""
     o = (v & 7) * rs
     bit = 1 << (v & 7)
     pending = False
@@ -112,6 +117,9 @@ def _mark(pool, c, v, rs):
             pending = True
     m = pool[c, CHUNK * rs]
     pool[c, CHUNK * rs] = (m | bit) if pending else (m & ~bit)
+    rbit = 1 << (v % PBITS)
+    m = pmask[h, v // PBITS]
+    pmask[h, v // PBITS] = (m | rbit) if pending else (m & ~rbit)
 
 
 @njit(cache=True)
@@ -315,7 +323,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
             continue
         if use_feat:
             for w in range(x):
-                if not _join_target(pool, ctab, row, rs, v, dv, w, d, multigraph):
+                if not _join_target(pool, pmask, ctab, row, rs, v, dv, w, d, multigraph):
                     continue
                 if planar:
                     c = _planar_ports(pool, ctab, row, rs, v, p, w, d)
@@ -346,7 +354,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
                         if pool[cu, ou] == d:
                             c -= _pend(pool, ctab, row, u, d, rs)
             if planar and c > 0:  # each join tested: the block keeps those that stay planar
-                ok = _planar_joins(pool, ctab, row, rs, v, p, dv, d, x, multigraph)
+                ok = _planar_joins(pool, pmask, ctab, row, rs, v, p, dv, d, x, multigraph)
                 pruned += c - ok
                 c = ok
             if c > 0:
@@ -376,23 +384,26 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
 
 
 @njit(cache=True)
-def _planar_joins(pool, ctab, h, rs, v, p, dv, d, x, multigraph):
+def _planar_joins(pool, pmask, ctab, h, rs, v, p, dv, d, x, multigraph):
     """How many of row ``h``'s joins of ``(v, p)`` to a pending port of degree ``d``
     keep the known part planar (the candidates pass 3 enumerates, in its order)."""
     ok = 0
     for w in range(x):
-        if _join_target(pool, ctab, h, rs, v, dv, w, d, multigraph):
+        if _join_target(pool, pmask, ctab, h, rs, v, dv, w, d, multigraph):
             ok += _planar_ports(pool, ctab, h, rs, v, p, w, d)
     return ok
 
 
 @njit(cache=True, inline="always")
-def _join_target(pool, ctab, h, rs, v, dv, w, d, multigraph):
+def _join_target(pool, pmask, ctab, h, rs, v, dv, w, d, multigraph):
     """Whether vertex ``w`` of row ``h`` may take a join from the robot's vertex ``v``
     (degree ``dv``): it has a pending port, degree ``d``, and (without multigraphs) is
-    neither ``v`` nor one of its neighbours."""
+    neither ``v`` nor one of its neighbours.  The row's own mask answers the first
+    test without reading ``w``'s chunk."""
+    if (pmask[h, w // PBITS] >> (w % PBITS)) & 1 == 0:
+        return False
     cw, ow = _rec(ctab, h, w, rs)
-    if (pool[cw, CHUNK * rs] >> (w & 7)) & 1 == 0 or pool[cw, ow] != d:
+    if pool[cw, ow] != d:
         return False
     return multigraph or not (w == v or _is_neighbour(pool, ctab, h, v, dv, w, rs))
 
@@ -544,7 +555,7 @@ def _assign_features(h, w, f, th, lam_w, pair_w, nv, new, cnt, fsum, fout, lam, 
 
 
 @njit(cache=True)
-def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip):
+def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip):
     """Pass 3: write the kept candidates, in rank order, into ``slots[1 - cur]``
     (the row of each); sets the held count, the copies and the widest model.
     Parents without kept children have released their chunks already.
@@ -606,13 +617,18 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
             if k == 0:
                 break
             cw, ow = 0, 0
-            if kind == JOIN:
-                cw, ow = _rec(ctab, src, w, rs)
-                mask = pool[cw, CHUNK * rs] >> (w & 7)
-                if mask == 0:  # no pending port in the rest of this chunk
-                    w |= 7
+            if kind == JOIN:  # the next vertex with a pending port, from the row's own mask
+                mask = pmask[src, w // PBITS] >> (w % PBITS)
+                if mask == 0:  # none in the rest of this word
+                    w |= PBITS - 1
                     continue
-                if mask & 1 == 0 or pool[cw, ow] != d:
+                while mask & 1 == 0:
+                    mask >>= 1
+                    w += 1
+                if w >= w_hi:  # a stale bit past the model
+                    break
+                cw, ow = _rec(ctab, src, w, rs)
+                if pool[cw, ow] != d:
                     continue
                 if not multigraph and (w == v or _is_neighbour(pool, ctab, src, v, dv, w, rs)):
                     continue
@@ -639,6 +655,8 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
                         c = ctab[src, q]
                         ctab[dst, q] = c
                         cm[0, c] += 1
+                    for q in range((x + PBITS - 1) // PBITS):
+                        pmask[dst, q] = pmask[src, q]
                     if use_feat:
                         cnt[dst, :x] = cnt[src, :x]
                         fsum[dst, :x] = fsum[src, :x]
@@ -684,8 +702,8 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
                 for q in range(d, rs - 1):
                     pool[cx, ox + 1 + q] = ABSENT
                 pool[cv, ov + 1 + p] = x * STRIDE
-                _mark(pool, cx, x, rs)
-                _mark(pool, cv, v, rs)
+                _mark(pool, pmask, h, cx, x, rs)
+                _mark(pool, pmask, h, cv, v, rs)
                 hdr[h, H_NV] = x + 1
                 hdr[h, H_NP] += d - 2
                 hdr[h, H_TPD + dv] -= 1
@@ -700,8 +718,8 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
                 cw = _own(pool, ctab, cm, ip, h, w >> 3)
                 pool[cv, ov + 1 + p] = w * STRIDE + s
                 pool[cw, (w & 7) * rs + 1 + s] = v * STRIDE + p
-                _mark(pool, cv, v, rs)
-                _mark(pool, cw, w, rs)
+                _mark(pool, pmask, h, cv, v, rs)
+                _mark(pool, pmask, h, cw, w, rs)
                 hdr[h, H_NP] -= 2
                 hdr[h, H_TPD + dv] -= 1
                 hdr[h, H_TPD + d] -= 1
@@ -719,7 +737,7 @@ def _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, the
 
 
 @njit(cache=True)
-def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip, fp):
+def _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip, fp):
     """One observation (``ip[IP_R]``, ``ip[IP_D]``, features ``f``) in one call:
     score (pass 1), select (pass 2) and materialise (pass 3).  Returns
     ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
@@ -743,7 +761,7 @@ def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
             held_smallest = hdr[slot[0], H_NV]
             for h in range(1, H):
                 held_smallest = min(held_smallest, hdr[slot[h], H_NV])
-        nb = _count_blocks(slot, hdr, ctab, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp)
+        nb = _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp)
         n_cand = ip[IP_PRUNED]  # joins dropped for the genus count as candidates, as theta's do
         for b in range(nb):
             n_cand += bi[4, b]
@@ -769,7 +787,7 @@ def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
         ip[IP_PHASE] = 1
         return ROOM
     ip[IP_PHASE] = 0
-    _materialise(nb, slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip)
+    _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip)
     ip[IP_STEP] += 1
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
@@ -780,7 +798,7 @@ def _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
 
 
 @njit(cache=True)
-def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, feats, ip, fp,
+def _replay(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, feats, ip, fp,
             actions, degrees, sizes, cands, pruned):
     """Steps ``ip[IP_STEP]`` onwards of a whole log in one call: observation
     ``t + 1`` is ``degrees[t + 1]``, ``feats[t + 1]`` after action
@@ -793,7 +811,7 @@ def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, b
             return DONE
         ip[IP_R] = actions[t]
         ip[IP_D] = degrees[t + 1]
-        status = _step(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr,
+        status = _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr,
                        feats[t + 1], ip, fp)
         if ip[IP_STEP] > t:
             sizes[t + 1] = ip[IP_H]
@@ -806,6 +824,11 @@ def _replay(slots, hdr, ctab, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, b
 
 def _round_up(x: int, k: int = 8) -> int:
     return (x + k - 1) // k * k
+
+
+def _words(vcap: int) -> int:
+    """Words of a pending mask for ``vcap`` vertices."""
+    return (vcap + PBITS - 1) // PBITS
 
 
 class Store:
@@ -823,6 +846,7 @@ class Store:
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
         self.hdr = np.zeros((rows, H_TPD + dcap + 1), np.int32)
         self.ctab = np.zeros((rows, vcap // CHUNK), np.int32)
+        self.pmask = np.zeros((rows, _words(vcap)), np.uint32)
         self.pool = np.full((chunks, CHUNK * (dcap + 1) + 1), ABSENT, pdt)  # eight records, then the mask
         self.cm = np.zeros((2, chunks), np.int32)
         self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
@@ -854,7 +878,7 @@ class Store:
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The store's arrays in the kernels' argument order."""
-        return (self.slots, self.hdr, self.ctab, self.pool, self.cm, self.cnt, self.fsum, self.fout, self.lam,
+        return (self.slots, self.hdr, self.ctab, self.pmask, self.pool, self.cm, self.cnt, self.fsum, self.fout, self.lam,
                 self.plam, self.theta)
 
     def nbytes(self) -> int:
@@ -900,6 +924,7 @@ class Store:
             new.cm[0, : self.chunks] = self.cm[0]
             free = np.concatenate([np.arange(chunks - 1, self.chunks - 1, -1), self.cm[1, : self.ip[IP_NFREE]]])
         new.hdr[:n, : H_TPD + od + 1] = self.hdr[src]
+        new.pmask[:n, : _words(ov)] = self.pmask[src, : _words(ov)]
         new.cm[1, : len(free)] = free
         if self.m:
             new.cnt[:n, :ov] = self.cnt[src, :ov]
@@ -953,6 +978,7 @@ class FastEngine:
         rec[1 : degree + 1] = PENDING
         st.pool[0, : st.dcap + 1] = rec
         st.pool[0, -1] = 1  # the root's ports are all pending
+        st.pmask[0, 0] = 1
         st.cm[0, 0] = 1
         st.hdr[0, H_NV], st.hdr[0, H_NP], st.hdr[0, H_TPD + degree] = 1, degree, degree
         if m:
