@@ -98,8 +98,8 @@ def ratio_line(label: str, old: type, new: type, policy: Policy, log: Observatio
     to, eo, _, _ = replay_with(old, policy, log)
     tn, en, _, _ = replay_with(new, policy, log)
     assert eo.export() == en.export(), f"{label}: the engines disagree"
-    to = min(to, *(replay_with(old, policy, log)[0] for _ in range(repeats - 1)))  # the least disturbed run
-    tn = min(tn, *(replay_with(new, policy, log)[0] for _ in range(repeats - 1)))
+    to = min([to, *(replay_with(old, policy, log)[0] for _ in range(repeats - 1))])  # the least disturbed run
+    tn = min([tn, *(replay_with(new, policy, log)[0] for _ in range(repeats - 1))])  # (a list: repeats may be 1)
     print(f"{label}: baseline {to:.3f} s, new {tn:.3f} s CPU, best of {repeats}: {to / tn:.1f}x ({goal})")
     return to / tn
 
