@@ -23,17 +23,33 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000]``.
 
-Measured on the 2 shared cores of the development machine (load 2-4 from
-other work), 2026-12-14, after ports moved into shared copy-on-write chunks
-and the step loop into one compiled call:
+Measured on the 2 shared cores of the development machine, 2026-12-17, under
+heavy load from other work (load average 7 for the first run, 10-18 for the
+second): absolute CPU seconds come out 1.5-2x those of a quiet machine (the
+cores' caches are shared), the ratios, measured in one run, much less so.
+Before (the 2026-12-14 tree) -> after (theta in one pass, rows' own pending
+masks):
 
-1. N = 1000: 1.647 s -> 0.241 s, 6.8x (goal 8x; 5.8x before the chunks);
-2. N = 100 000: 44.0 s CPU, 67 MB (goals 15 s, 150 MB; the issue's 0.2.0
-   figure 116 s, 308 MB);
-3. 830 bytes per held hypothesis at the peak at N = 1000, 1 041 at N = 10 000
-   (baseline 2 822 and 3 108);
-4. floor 27.7 us -> 2.9-3.2 us (goal 3 us);
-5. features 3.6x at N = 100, 2.3x at N = 1000 (goal 3x).
+1. N = 1000: 6.7x (1.850 s -> 0.278 s) -> 7.4x (2.692 s -> 0.366 s) (goal 8x;
+   6.8x on 2026-12-14 at load 2-4);
+2. N = 100 000: 75.3 s -> 129.2 s CPU at load 10-18 (44.0 s at load 2-4 on
+   2026-12-14), 67 -> 71 MB (goals 15 s, 150 MB; the issue's 0.2.0 figure 116 s,
+   308 MB);
+3. 830 -> 867 bytes per held hypothesis at the peak at N = 1000, 1 041 -> 1 100
+   at N = 10 000 (the row masks; baseline 2 822 and 3 108);
+4. floor 3.5 us -> 4.2 us, baseline 48.4 -> 61.1 us: the load, and a kernel
+   argument more (the masks, ~60 ns) (goal 3 us: not met today);
+5. features 4.9x -> 5.0x at N = 100, 2.3x (57.86 s -> 24.69 s) -> 2.4x (83.63 s -> 35.45 s)
+   at N = 1000 (goal 3x).
+
+Where the time goes (cycle counters around the phases of ``_step``, before):
+at N = 1000 materialising the kept children 61% (enumerating join targets 27%,
+writing joins 18%), scoring 21%, selecting 13%; at N = 100 000 materialising
+69% (join targets 33%, writing joins 20%), scoring 25%, selecting 2%; a kept
+child costs 3x the cycles it does at N = 1000: memory (the rows and chunks of
+100 000 scattered parents), not arithmetic.
+With features at N = 1000, scoring (theta per candidate) 56%, copying a
+child's statistics (``plam``, x * x numbers) 20%.
 """
 
 from __future__ import annotations
