@@ -303,10 +303,10 @@ def test_on_a_non_planar_world_planar_loses_the_truth(world):
 
 def test_an_engine_without_the_genus_test_refuses_planar(monkeypatch):
     """An engine listed in ``NO_PLANAR`` refuses the option in one line rather than ignore it."""
-    from topobench.mapping import managers
+    from topobench.mapping import options  # where NO_PLANAR and check_engine live
 
     assert all(opts(planar=True).planar for opts in (FullOptions, DSTOptions, HMAOptions))  # both engines have it
-    monkeypatch.setattr(managers, "NO_PLANAR", frozenset({"fast"}))
+    monkeypatch.setattr(options, "NO_PLANAR", frozenset({"fast"}))
     with pytest.raises(TopobenchError, match="^planar=true is not yet supported by the fast engine; use engine="):
         TreeManager(Policy(planar=True), "fast")
 
