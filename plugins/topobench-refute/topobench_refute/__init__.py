@@ -1,0 +1,241 @@
+"""topobench-refute: refute the held hypotheses before exploring, so the truth stays inside N.
+
+HMA keeps the N best models by ``h_w`` (fewer vertices first).  Each step into a
+place that could be one seen before spawns join children with fewer vertices
+than the truth, which rank above it; once more than N consistent models rank
+above the truth it is gone for good.  This strategy spends its steps on
+refuting held models and explores only when nothing it can reach refutes any:
+
+1. **Refute.**  For every action sequence of up to ``depth`` moves from here it
+   asks each held hypothesis (all of them, up to ``top_k``) what the robot
+   would observe: the degrees of the vertices reached, until the sequence
+   leaves by one of that model's pending gateways.  Its score is the expected
+   weighted mass of held models the observations would refute, each model
+   weighted by ``h_w``'s order (``weight``: uniform, or growing towards the
+   N boundary, where the models that push the truth out sit).  The first move
+   of the best sequence is taken; shorter sequences win ties.  A model whose
+   prediction stops at a pending gateway is never counted as refuted (it will
+   branch), and a sequence is charged ``branch_cost`` for the mass it sends
+   through pending gateways, so refuting is preferred to exploring.
+2. **Explore.**  When no sequence refutes anything, the robot walks the top
+   model's known edges to its nearest pending gateway and takes it.
+3. **Loop.**  When the top model has no reachable gateway either, an LBE move
+   (``r = 1`` with probability ``p``).
+
+**Halting.**  HALT when the top model is closed, has been first (same edges)
+for ``halt_after`` consecutive steps, and no held model is refuted by any
+sequence of up to ``depth`` moves.  It never halts while the top model has a
+pending gateway.  ``halt=false`` turns the rule off.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from topobench.hookspecs import hookimpl
+from topobench.protocols import HALT, HypothesisView, Observation
+
+#: the outcome of a move through a pending gateway
+UNKNOWN = -1
+
+
+class RefuteOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    top_k: int = Field(100, ge=1, le=10000, description="hypotheses read from the belief each step")
+    depth: int = Field(3, ge=1, le=4, description="longest action sequence looked ahead")
+    weight: Literal["uniform", "rank", "boundary"] = Field(
+        "uniform", description="model weights: uniform, 1/rank, or growing with rank towards the N boundary")
+    branch_cost: float = Field(0.0, ge=0.0, description="charge per unit of mass a sequence sends through gateways")
+    p: float = Field(0.99, ge=0.0, le=1.0, description="the LBE fallback's probability of r=1")
+    halt: bool = Field(True, description="return HALT when the map is judged done")
+    halt_after: int = Field(20, ge=1, description="steps the closed top model must stay first before halting")
+
+
+class Model:
+    """One hypothesis prepared for fast prediction: ``nbr[(v, p)] = (w, s)``."""
+
+    __slots__ = ("degrees", "nbr", "position")
+
+    def __init__(self, h: HypothesisView) -> None:
+        self.degrees = h.degrees
+        self.position = h.position
+        nbr: dict[tuple[int, int], tuple[int, int]] = {}
+        for a, pa, b, pb in h.edges:
+            nbr[(a, pa)] = (b, pb)
+            nbr[(b, pb)] = (a, pa)
+        self.nbr = nbr
+
+    def step(self, at: tuple[int, int], r: int) -> tuple[int, int] | None:
+        """Where action ``r`` from ``at`` leads, or None through a pending gateway."""
+        v, ref = at
+        return self.nbr.get((v, (ref + r) % self.degrees[v]))
+
+
+def predict(h: HypothesisView | Model, r: int) -> int:
+    """The degree hypothesis ``h`` predicts after action ``r`` (UNKNOWN for a pending gateway)."""
+    m = h if isinstance(h, Model) else Model(h)
+    nxt = m.step(m.position, r)
+    return UNKNOWN if nxt is None else m.degrees[nxt[0]]
+
+
+def outcomes(m: Model, depth: int) -> dict[tuple[int, ...], tuple[int, ...]]:
+    """For every action sequence of 1..``depth`` moves, what ``m`` predicts: the degrees seen,
+    ending with UNKNOWN where the sequence leaves by a pending gateway (the rest is then
+    unpredicted; such sequences are not extended)."""
+    out: dict[tuple[int, ...], tuple[int, ...]] = {}
+    stack: list[tuple[tuple[int, ...], tuple[int, int], tuple[int, ...]]] = [((), m.position, ())]
+    while stack:
+        seq, at, seen = stack.pop()
+        d = m.degrees[at[0]]
+        for r in range(d):
+            nxt = m.step(at, r)
+            s2 = seq + (r,)
+            if nxt is None:
+                out[s2] = seen + (UNKNOWN,)
+                continue
+            obs = seen + (m.degrees[nxt[0]],)
+            out[s2] = obs
+            if len(s2) < depth:
+                stack.append((s2, nxt, obs))
+    return out
+
+
+def score_sequence(preds: list[tuple[int, ...] | None], weights: list[float], branch_cost: float = 0.0) -> float:
+    """Expected refuted weight of one action sequence over the models.
+
+    ``preds[i]`` is model ``i``'s predicted observations (ending with UNKNOWN at a gateway),
+    or None when the sequence is not valid in it (a model that left by a gateway earlier).
+    The outcome is drawn from the models themselves: a model predicting the full string
+    ``o`` makes ``o`` the observation with probability proportional to its weight.  A model
+    is refuted by an outcome that contradicts it somewhere before its own first UNKNOWN.
+    """
+    full: dict[tuple[int, ...], float] = {}
+    total = 0.0
+    branch = 0.0
+    for pr, w in zip(preds, weights):
+        if pr is None:
+            continue
+        total += w
+        if pr[-1] == UNKNOWN:
+            branch += w
+        else:
+            full[pr] = full.get(pr, 0.0) + w
+    if total <= 0.0 or not full:
+        return -branch_cost * branch
+    known = sum(full.values())
+    expected = 0.0
+    for o, po in full.items():
+        refuted = 0.0
+        for pr, w in zip(preds, weights):
+            if pr is None:
+                continue
+            k = len(pr) - 1 if pr[-1] == UNKNOWN else len(pr)
+            if pr[:k] != o[:k]:
+                refuted += w
+        expected += po / known * refuted
+    return expected - branch_cost * branch
+
+
+def model_weights(n: int, kind: str) -> list[float]:
+    if kind == "rank":
+        return [1.0 / (i + 1) for i in range(n)]
+    if kind == "boundary":
+        return [1.0 + i / max(1, n - 1) for i in range(n)]
+    return [1.0] * n
+
+
+def best_plan(models: list[Model], weights: list[float], depth: int,
+              branch_cost: float = 0.0) -> tuple[float, tuple[int, ...]]:
+    """The shortest action sequences (1, then 2, ... up to ``depth`` moves) that refute
+    anything, and among those the one with the largest expected refuted weight (lower
+    actions first on ties); ``(0.0, ())`` when none does."""
+    for length in range(1, depth + 1):
+        tables = [outcomes(m, length) for m in models]
+        seqs = sorted({s for t in tables for s in t if len(s) == length})
+        best, plan = 0.0, ()
+        for s in seqs:
+            preds = []
+            for t in tables:
+                pr = t.get(s)
+                if pr is None:
+                    # the sequence left by a gateway earlier in this model
+                    for k in range(length - 1, 0, -1):
+                        q = t.get(s[:k])
+                        if q is not None:
+                            pr = q if q[-1] == UNKNOWN else None
+                            break
+                preds.append(pr)
+            sc = score_sequence(preds, weights, branch_cost)
+            if sc > best + 1e-12:
+                best, plan = sc, s
+        if best > 0.0:
+            return best, plan
+    return 0.0, ()
+
+
+def path_to_gateway(h: HypothesisView | Model) -> int | None:
+    """First action of a shortest walk, along ``h``'s joined edges, to a pending gateway of ``h``."""
+    m = h if isinstance(h, Model) else Model(h)
+    start, ref = m.position
+    first: dict[int, int | None] = {start: None}
+    queue = deque([start])
+    while queue:
+        v = queue.popleft()
+        ports = range(m.degrees[v])
+        hit = next((p for p in ports if (v, p) not in m.nbr), None)
+        if hit is not None:
+            if v == start:
+                return (hit - ref) % m.degrees[v]
+            return first[v]
+        for p in ports:
+            w, _ = m.nbr[(v, p)]
+            if w not in first:
+                first[w] = first[v] if v != start else (p - ref) % m.degrees[v]
+                queue.append(w)
+    return None
+
+
+class Refute:
+    def __init__(self, options: RefuteOptions) -> None:
+        self.options = options
+        self.reset(0)
+
+    def reset(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._top_edges: tuple | None = None
+        self._stable = 0
+
+    def _lbe(self, d: int) -> int:
+        if d >= 3:
+            return 1 if self.rng.random() < self.options.p else 2
+        return 1 if d == 2 else 0
+
+    def act(self, observation: Observation, belief: Any) -> Any:
+        d = observation.degree
+        o = self.options
+        hyps = belief.top(o.top_k) if belief is not None and len(belief) else ()
+        if not hyps:
+            return self._lbe(d)
+        top = hyps[0]
+        self._stable = self._stable + 1 if top.edges == self._top_edges else 0
+        self._top_edges = top.edges
+        models = [Model(h) for h in hyps]
+        gain, plan = best_plan(models, model_weights(len(models), o.weight), o.depth, o.branch_cost)
+        if gain > 0.0:
+            return plan[0]
+        if o.halt and top.closed and self._stable >= o.halt_after:
+            return HALT
+        gateway = path_to_gateway(models[0])
+        if gateway is not None:
+            return gateway
+        return self._lbe(d)
+
+
+@hookimpl
+def register_strategies(register: Any) -> None:
+    register("refute", Refute, options=RefuteOptions,
+             description="refute held hypotheses (look-ahead over all of them) before exploring; halts when done")
