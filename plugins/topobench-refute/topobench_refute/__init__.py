@@ -46,10 +46,18 @@ UNKNOWN = -1
 class RefuteOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     top_k: int = Field(100, ge=1, le=10000, description="hypotheses read from the belief each step")
-    depth: int = Field(3, ge=1, le=4, description="longest action sequence looked ahead")
+    depth: int = Field(2, ge=1, le=4, description="longest action sequence looked ahead")
     weight: Literal["uniform", "rank", "boundary"] = Field(
         "uniform", description="model weights: uniform, 1/rank, or growing with rank towards the N boundary")
-    branch_cost: float = Field(0.0, ge=0.0, description="charge per unit of mass a sequence sends through gateways")
+    n: int = Field(0, ge=0, description="the manager's N the strategy keeps the next level under (0: no guard)")
+    explore_below: float = Field(0.0, ge=0.0, le=1.0, description="head for the top model's nearest pending "
+                                 "gateway while the next level is expected to hold at most this fraction of n")
+    patience: int = Field(30, ge=1, description="after this many steps without leaving by a pending gateway of the "
+                          "top model, walk to and take its nearest one")
+    test_joins: bool = Field(True, description="count the chance that a pending gateway's place differs from the "
+                             "one a merged model claims (degrees drawn from those observed so far)")
+    branch_cost: float = Field(0.0, ge=0.0, description="charge per expected extra child of a model a sequence "
+                               "sends through a pending gateway (1: the score is the next level's expected shrinking)")
     p: float = Field(0.99, ge=0.0, le=1.0, description="the LBE fallback's probability of r=1")
     halt: bool = Field(True, description="return HALT when the map is judged done")
     halt_after: int = Field(20, ge=1, description="steps the closed top model must stay first before halting")
@@ -58,7 +66,7 @@ class RefuteOptions(BaseModel):
 class Model:
     """One hypothesis prepared for fast prediction: ``nbr[(v, p)] = (w, s)``."""
 
-    __slots__ = ("degrees", "nbr", "position")
+    __slots__ = ("degrees", "nbr", "position", "pending_by_degree")
 
     def __init__(self, h: HypothesisView) -> None:
         self.degrees = h.degrees
@@ -68,6 +76,18 @@ class Model:
             nbr[(a, pa)] = (b, pb)
             nbr[(b, pb)] = (a, pa)
         self.nbr = nbr
+        #: degree -> pending gateways at vertices of that degree: the joins a new arrival can make
+        pbd: dict[int, int] = {}
+        for v, _p in h.pending_ports:
+            pbd[h.degrees[v]] = pbd.get(h.degrees[v], 0) + 1
+        self.pending_by_degree = pbd
+
+    def growth(self, prior: dict[int, float] | None) -> float:
+        """Expected number of extra children when a move leaves by a pending gateway: one per
+        pending port, at a vertex of the degree observed, it could be joined to."""
+        if not prior:
+            return 0.0
+        return sum(q * self.pending_by_degree.get(x, 0) for x, q in prior.items())
 
     def step(self, at: tuple[int, int], r: int) -> tuple[int, int] | None:
         """Where action ``r`` from ``at`` leads, or None through a pending gateway."""
@@ -104,39 +124,56 @@ def outcomes(m: Model, depth: int) -> dict[tuple[int, ...], tuple[int, ...]]:
     return out
 
 
-def score_sequence(preds: list[tuple[int, ...] | None], weights: list[float], branch_cost: float = 0.0) -> float:
+def score_sequence(preds: list[tuple[int, ...] | None], weights: list[float],
+                   prior: dict[int, float] | None = None, branch_cost: float = 0.0,
+                   growth: list[float] | None = None) -> float:
     """Expected refuted weight of one action sequence over the models.
 
-    ``preds[i]`` is model ``i``'s predicted observations (ending with UNKNOWN at a gateway),
-    or None when the sequence is not valid in it (a model that left by a gateway earlier).
-    The outcome is drawn from the models themselves: a model predicting the full string
-    ``o`` makes ``o`` the observation with probability proportional to its weight.  A model
-    is refuted by an outcome that contradicts it somewhere before its own first UNKNOWN.
+    ``preds[i]`` is model ``i``'s predicted observations (ending with UNKNOWN where the
+    sequence leaves by one of its pending gateways), or None when the sequence is not
+    valid in it.  The outcome is drawn from the models themselves, each with its weight:
+    a model predicting a full string makes that string the observation; a model whose
+    string ends in UNKNOWN makes the observation its known prefix followed by a degree
+    drawn from ``prior`` (degree -> probability; None: such models produce no outcome).
+    A model is refuted by an outcome that differs from its prediction somewhere both
+    determine.  Testing a join (a move that is a known edge in a merged model but a
+    pending gateway in the model that keeps the places apart) is therefore worth the
+    merged models' mass times the chance the place is not the one they claim.
+
+    A model whose string ends in UNKNOWN branches: ``growth[i]`` is the number of extra
+    children model ``i`` is expected to have (1 when not given), and the score is charged
+    ``branch_cost`` times their weight, so with uniform weights and ``branch_cost = 1``
+    the score is the expected shrinking of the next level.
     """
-    full: dict[tuple[int, ...], float] = {}
+    events: dict[tuple[int, ...], float] = {}
     total = 0.0
     branch = 0.0
-    for pr, w in zip(preds, weights):
-        if pr is None:
+    live: list[tuple[tuple[int, ...], float]] = []
+    for i, (pr, w) in enumerate(zip(preds, weights)):
+        if pr is None or w <= 0.0:
             continue
         total += w
         if pr[-1] == UNKNOWN:
-            branch += w
+            branch += w * (1.0 if growth is None else growth[i])
+            live.append((pr[:-1], w))
+            if prior:
+                for x, q in prior.items():
+                    e = pr[:-1] + (x,)
+                    events[e] = events.get(e, 0.0) + w * q
         else:
-            full[pr] = full.get(pr, 0.0) + w
-    if total <= 0.0 or not full:
+            live.append((pr, w))
+            events[pr] = events.get(pr, 0.0) + w
+    mass = sum(events.values())
+    if mass <= 0.0:
         return -branch_cost * branch
-    known = sum(full.values())
     expected = 0.0
-    for o, po in full.items():
+    for e, pe in events.items():
         refuted = 0.0
-        for pr, w in zip(preds, weights):
-            if pr is None:
-                continue
-            k = len(pr) - 1 if pr[-1] == UNKNOWN else len(pr)
-            if pr[:k] != o[:k]:
+        for det, w in live:
+            k = min(len(e), len(det))
+            if det[:k] != e[:k]:
                 refuted += w
-        expected += po / known * refuted
+        expected += pe / mass * refuted
     return expected - branch_cost * branch
 
 
@@ -149,12 +186,22 @@ def model_weights(n: int, kind: str) -> list[float]:
 
 
 def best_plan(models: list[Model], weights: list[float], depth: int,
-              branch_cost: float = 0.0) -> tuple[float, tuple[int, ...]]:
-    """The shortest action sequences (1, then 2, ... up to ``depth`` moves) that refute
-    anything, and among those the one with the largest expected refuted weight (lower
-    actions first on ties); ``(0.0, ())`` when none does."""
+              prior: dict[int, float] | None = None, branch_cost: float = 0.0,
+              room: float | None = None) -> tuple[float, tuple[int, ...]]:
+    """The action sequence to start on: the shortest sequences (1, then 2, ... up to
+    ``depth`` moves) that refute anything, and among those the one with the largest score
+    (:func:`score_sequence`; lower actions first on ties).  ``(0.0, ())`` when none does.
+
+    ``room`` (the manager's N minus the models held) guards the truth: a sequence whose
+    expected next level (held - refuted + extra children, counted one per model) would
+    overflow it is passed over for a longer one that fits; when none of any length fits,
+    the plan chosen without the guard is taken.
+    """
+    growth = [m.growth(prior) for m in models]
+    ones = [1.0] * len(models)
+    fallback: tuple[float, tuple[int, ...]] | None = None
+    tables = [outcomes(m, depth) for m in models]
     for length in range(1, depth + 1):
-        tables = [outcomes(m, length) for m in models]
         seqs = sorted({s for t in tables for s in t if len(s) == length})
         best, plan = 0.0, ()
         for s in seqs:
@@ -169,11 +216,21 @@ def best_plan(models: list[Model], weights: list[float], depth: int,
                             pr = q if q[-1] == UNKNOWN else None
                             break
                 preds.append(pr)
-            sc = score_sequence(preds, weights, branch_cost)
+            sc = score_sequence(preds, weights, prior, branch_cost, growth)
+            if sc <= 1e-12:
+                continue
+            if room is not None:
+                change = -score_sequence(preds, ones, prior, 1.0, growth)  # expected growth of the level
+                if change > room:
+                    if fallback is None or (len(s), -sc) < (len(fallback[1]), -fallback[0]):
+                        fallback = (sc, s)
+                    continue
             if sc > best + 1e-12:
                 best, plan = sc, s
         if best > 0.0:
             return best, plan
+    if fallback is not None:
+        return fallback
     return 0.0, ()
 
 
@@ -208,6 +265,14 @@ class Refute:
         self.rng = np.random.default_rng(seed)
         self._top_edges: tuple | None = None
         self._stable = 0
+        self._degrees: dict[int, int] = {}
+        self._since_explore = 0
+
+    def _prior(self) -> dict[int, float] | None:
+        if not self.options.test_joins or not self._degrees:
+            return None
+        n = sum(self._degrees.values())
+        return {k: c / n for k, c in sorted(self._degrees.items())}
 
     def _lbe(self, d: int) -> int:
         if d >= 3:
@@ -217,6 +282,7 @@ class Refute:
     def act(self, observation: Observation, belief: Any) -> Any:
         d = observation.degree
         o = self.options
+        self._degrees[d] = self._degrees.get(d, 0) + 1
         hyps = belief.top(o.top_k) if belief is not None and len(belief) else ()
         if not hyps:
             return self._lbe(d)
@@ -224,12 +290,28 @@ class Refute:
         self._stable = self._stable + 1 if top.edges == self._top_edges else 0
         self._top_edges = top.edges
         models = [Model(h) for h in hyps]
-        gain, plan = best_plan(models, model_weights(len(models), o.weight), o.depth, o.branch_cost)
+        prior = self._prior()
+        gateway = path_to_gateway(models[0])
+        if gateway is not None and self._since_explore >= o.patience:
+            # refuting has had its turn: make progress along the top model
+            if outcomes(models[0], 1).get((gateway,), (UNKNOWN,))[-1] == UNKNOWN:
+                self._since_explore = 0
+            return gateway
+        self._since_explore += 1
+        if gateway is not None and o.explore_below > 0:
+            # explore while the next level is expected to stay under explore_below * N
+            preds = [outcomes(m, 1).get((gateway,)) for m in models]
+            growth = [m.growth(prior) for m in models]
+            change = -score_sequence(preds, [1.0] * len(models), prior, 1.0, growth)
+            if len(belief) + change <= o.explore_below * o.n:
+                return gateway
+        room = None if o.n == 0 else float(o.n - len(belief))
+        gain, plan = best_plan(models, model_weights(len(models), o.weight), o.depth, prior,
+                               o.branch_cost, room)
         if gain > 0.0:
             return plan[0]
         if o.halt and top.closed and self._stable >= o.halt_after:
             return HALT
-        gateway = path_to_gateway(models[0])
         if gateway is not None:
             return gateway
         return self._lbe(d)
