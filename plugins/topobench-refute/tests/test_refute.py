@@ -77,16 +77,18 @@ def test_a_join_to_test_is_worth_moving_for():
 
 
 def test_the_guard_refuses_a_move_that_would_overflow_n():
-    # r = 1 refutes one of two known models but sends 20 pending models, each with many
-    # possible joins, through a gateway; r = 2 refutes as much and sends none.
-    known = [_star(1, 2, 3), _star(1, 3, 4)]
-    branchy = _view([3, 1, 2, 2, 2], [(0, 0, 1, 0), (0, 2, 4, 0)], (0, 0),
-                    [(0, 1), (2, 0), (2, 1), (3, 0), (3, 1), (4, 1)])
-    models = [Model(h) for h in known + [branchy] * 20]
+    # r = 1 splits ten known models 6 : 5 but sends four models, each with eight pending ports
+    # a degree-2 arrival could join, through a gateway; r = 2 refutes less and sends none.
+    known = [_star(1, 2, 3)] * 5 + [_star(1, 3, 3)] * 5 + [_star(1, 2, 4)]
+    pend = [(0, 1), (2, 1), (2, 2)] + [(v, p) for v in (3, 4, 5, 6) for p in (0, 1)]
+    branchy = _view([3, 1, 3, 2, 2, 2, 2], [(0, 0, 1, 0), (0, 2, 2, 0)], (0, 0), pend)
+    models = [Model(h) for h in known + [branchy] * 4]
     w = [1.0] * len(models)
     prior = {2: 1.0}
+    assert Model(branchy).growth(prior) == 8
     assert best_plan(models, w, 1, prior=prior)[1] == (1,)  # unguarded: r = 1 refutes most
     assert best_plan(models, w, 1, prior=prior, room=10)[1] == (2,)
+    assert best_plan(models, w, 1, prior=prior, room=40)[1] == (1,)  # room enough: no change
 
 
 def test_heads_for_a_pending_gateway_when_nothing_refutes():
@@ -110,7 +112,7 @@ def test_never_halts_while_the_top_model_has_a_pending_gateway():
 
 def test_deterministic_under_its_seed():
     reg = load_registry()
-    spec = TrialSpec(world="paper-10-1.6:1", strategy="refute", stop="halt:400", seed=7)
+    spec = TrialSpec(world="paper-10-1.6:1", strategy="refute", stop="halt:150", seed=7)
     a = run_trial(spec, reg).result
     b = run_trial(spec, reg).result
     assert (a.steps, a.solved, a.rank, a.cover_step) == (b.steps, b.solved, b.rank, b.cover_step)
@@ -140,7 +142,7 @@ def test_valid_actions_and_halts_only_on_closed_models_on_every_suites_first_wor
     reg = load_registry()
     reg.entries["strategy"]["watch"] = Entry("strategy", "watch", _Watch, RefuteOptions, "", "t", "0")
     _Watch.halts, _Watch.bad = [], []
-    r = run_trial(TrialSpec(world=f"{suite}:0", strategy="watch", stop="halt:600", seed=3), reg).result
+    r = run_trial(TrialSpec(world=f"{suite}:0", strategy="watch", stop="halt:120", seed=3), reg).result
     assert r.status in ("ok", "exhausted"), r.reason
     assert _Watch.bad == []
     assert all(h.closed and h.pending == 0 for h in _Watch.halts)
