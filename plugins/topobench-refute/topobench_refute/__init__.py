@@ -290,6 +290,12 @@ class Refute:
         self._stable = self._stable + 1 if top.edges == self._top_edges else 0
         self._top_edges = top.edges
         models = [Model(h) for h in hyps]
+        weights = model_weights(len(models), o.weight)
+        if o.halt and top.closed and self._stable >= o.halt_after:
+            # done when no held model's known edges disagree with another's within depth moves
+            # (joins still to test are not counted here: wrong, larger models keep arriving)
+            if best_plan(models, weights, o.depth)[0] <= 0.0:
+                return HALT
         prior = self._prior()
         gateway = path_to_gateway(models[0])
         if gateway is not None and self._since_explore >= o.patience:
@@ -306,12 +312,10 @@ class Refute:
             if len(belief) + change <= o.explore_below * o.n:
                 return gateway
         room = None if o.n == 0 else float(o.n - len(belief))
-        gain, plan = best_plan(models, model_weights(len(models), o.weight), o.depth, prior,
+        gain, plan = best_plan(models, weights, o.depth, prior,
                                o.branch_cost, room)
         if gain > 0.0:
             return plan[0]
-        if o.halt and top.closed and self._stable >= o.halt_after:
-            return HALT
         if gateway is not None:
             return gateway
         return self._lbe(d)
