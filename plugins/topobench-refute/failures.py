@@ -81,4 +81,8 @@ if __name__ == "__main__":
     recs = [json.loads(x) for x in path.read_text().splitlines()]
     for rec in recs:
         if rec["entry"] == entry and not rec["result"]["solved"] and (track is None or rec["track"] == track):
+            if rec["result"]["status"] == "timeout":  # replaying it would take as long again
+                print(json.dumps({"track": rec["track"], "suite": rec["suite"], "world": rec["world"],
+                                  "status": "timeout", "steps": rec["result"]["steps"], "replayed": False}))
+                continue
             print(json.dumps(trace(rec)), flush=True)
