@@ -5,15 +5,16 @@ numba or compiles a kernel (plugin discovery and the CLI's start stay light).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import OptionError
 
-#: a dispersion norm's name (the manager option ``dispersion``), in the order of their codes
-DISPERSIONS = ("trace", "spectral", "frobenius")
+#: a dispersion norm's name (the manager option ``dispersion``)
 Dispersion = Literal["trace", "spectral", "frobenius"]
+#: the same names, in the order of their codes (the compiled loops branch on the index)
+DISPERSIONS: tuple[str, ...] = get_args(Dispersion)
 
 MAX_RECOVER_N = 1 << 20
 #: engines without the planarity test yet

@@ -35,7 +35,6 @@ from numba import njit
 from .options import DISPERSIONS
 
 
-
 @njit(cache=True)
 def largest_eigenvalue(a: np.ndarray) -> float:
     """Largest eigenvalue of a small symmetric matrix by cyclic Jacobi rotations.
