@@ -234,9 +234,11 @@ def _check_row_masks(eng: FastEngine) -> None:
     for row in eng.slot:
         nv = int(st.hdr[row, 0])
         recs = st.records(int(row), nv)
-        for v in range(nv):
-            has_pending = bool((recs[v, 1: 1 + recs[v, 0]] == PENDING).any())
-            assert bool((int(st.pmask[row, v // PBITS]) >> (v % PBITS)) & 1) == has_pending
+        real = np.arange(recs.shape[1] - 1) < recs[:, :1]  # the ports each vertex has
+        has_pending = ((recs[:, 1:] == PENDING) & real).any(axis=1)
+        v = np.arange(nv)
+        bits = (st.pmask[row, v // PBITS].astype(np.int64) >> (v % PBITS)) & 1
+        assert np.array_equal(bits.astype(bool), has_pending), (int(row), bits, has_pending)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])

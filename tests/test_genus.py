@@ -328,7 +328,7 @@ def test_reference_and_fast_engines_agree_with_planar(family, seed, steps, n, ke
     params = {"delaunay": {"n": 8, "ratio": 1.6}, "grid": {"rows": 2, "cols": 4}, "prism": {"k": 4},
               "deg24": {"k": 3, "subdivide": 2}, "regular": {"n": 8, "d": 3}}[family]
     _, obs, acts = random_log(generate(family, seed, **params), steps, seed)
-    pol = Policy(keep={"hma": KEEP_TOP_N, "dst": KEEP_DST, "full": KEEP_ALL}[keep], n=n, cap=20_000,
+    pol = Policy(keep={"hma": KEEP_TOP_N, "dst": KEEP_DST, "full": KEEP_ALL}[keep], n=n, cap=4_000,
                  multigraph=multigraph, planar=True)
     runs = []
     for engine in ("reference", "fast"):

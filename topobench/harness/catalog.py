@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from .. import wire
+from . import discovery_cache
 from ..errors import InfrastructureError, OptionError, TopobenchError, one_line
 from ..hookspecs import PROJECT
 from ..plugins import BUILTIN, KINDS, EntryLookup, PluginConflictError, _allowlist, builtin_registry, content_hash
@@ -269,6 +270,29 @@ def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str, timeout_s
         os.unlink(out.name)
 
 
+def _cached_discovery(plugin: str, dist: Distribution, request: dict[str, Any], sandbox: str,
+                      timeout_s: float) -> _DiscoveryDoc:
+    """:func:`_run_discovery`, or its stored answer when nothing it depends on has
+    changed (:mod:`topobench.harness.discovery_cache`: bwrap only, successes only)."""
+    folder = discovery_cache.cache_dir(sandbox)
+    if folder is None:
+        return _run_discovery(plugin, request, sandbox, timeout_s)
+    key = discovery_cache.cache_key(plugin, dist, builtin_distribution().content_hash, request, sandbox,
+                                    contestant_env())
+    raw = discovery_cache.load(folder, key)
+    if raw is not None:
+        try:
+            doc = _DiscoveryDoc.model_validate_json(raw)
+        except ValidationError:
+            doc = None
+        if doc is not None and doc.plugin == plugin and not doc.failures and doc.conflict is None:
+            return doc
+    doc = _run_discovery(plugin, request, sandbox, timeout_s)
+    if not doc.failures and doc.conflict is None:
+        discovery_cache.store(folder, key, doc.model_dump_json().encode())
+    return doc
+
+
 def _tail(path: str, n: int = 300) -> str:
     try:
         with open(path, "rb") as f:
@@ -305,7 +329,7 @@ def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: 
     timeout_s = discovery_timeout()
     if found:
         with ThreadPoolExecutor(max_workers=min(4, len(found))) as pool:
-            docs = list(pool.map(lambda p: _run_discovery(p, request, mode, timeout_s), sorted(found)))
+            docs = list(pool.map(lambda p: _cached_discovery(p, found[p], request, mode, timeout_s), sorted(found)))
     else:
         docs = []
     for doc in docs:
