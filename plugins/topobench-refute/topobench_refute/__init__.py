@@ -4,28 +4,57 @@ HMA keeps the N best models by ``h_w`` (fewer vertices first).  Each step into a
 place that could be one seen before spawns join children with fewer vertices
 than the truth, which rank above it; once more than N consistent models rank
 above the truth it is gone for good.  This strategy spends its steps on
-refuting held models and explores only when nothing it can reach refutes any:
+refuting held models and explores only when nothing it can reach refutes any.
+At every step, in this order:
 
-1. **Refute.**  For every action sequence of up to ``depth`` moves from here it
-   asks each held hypothesis (all of them, up to ``top_k``) what the robot
-   would observe: the degrees of the vertices reached, until the sequence
-   leaves by one of that model's pending gateways.  Its score is the expected
-   weighted mass of held models the observations would refute, each model
-   weighted by ``h_w``'s order (``weight``: uniform, or growing towards the
-   N boundary, where the models that push the truth out sit).  The first move
-   of the best sequence is taken; shorter sequences win ties.  A model whose
-   prediction stops at a pending gateway is never counted as refuted (it will
-   branch), and a sequence is charged ``branch_cost`` for the mass it sends
-   through pending gateways, so refuting is preferred to exploring.
-2. **Explore.**  When no sequence refutes anything, the robot walks the top
+1. **Halt** (see below), when the rule says the map is done.
+2. **Patience.**  Once ``patience`` (30) steps of any kind have passed since the
+   trial began or since this rule last took a gateway, it walks the top
+   model's known edges to that model's nearest pending gateway and takes it
+   (the count restarts when it leaves by the gateway), so the walk always
+   makes progress: larger wrong models with fresh gateways keep arriving, and
+   there is always a join to test.
+3. **Refute.**  For every action sequence of up to ``depth`` (2) moves from here
+   it asks each held hypothesis (all of them, up to ``top_k`` = 100) what the
+   robot would observe: the degrees of the vertices reached, up to the first
+   pending gateway of that model.  The outcome is drawn from the models
+   themselves, each weighted by ``weight`` (uniform by default, or 1/rank, or
+   growing with rank towards the N boundary), so the mass of the whole held
+   set counts, not a top pair.  A sequence's score is the expected weight of
+   held models its observations refute; a model is refuted where its known
+   prediction disagrees with the outcome (its string up to a pending gateway
+   can be refuted too).  *Testing joins* (``test_joins``, on): a model whose
+   prediction stops at a pending gateway contributes outcomes too, its known
+   prefix followed by a degree drawn from the degrees observed so far, so a
+   move that is a known edge in a merged model but a gateway in the model that
+   keeps the places apart scores the merged model's mass times the chance the
+   place is not the one it claims.  The shortest sequences that refute
+   anything win (one move, then two, ...); among them the best (lower actions
+   first on ties); its first move is taken.
+4. **Explore.**  When no sequence refutes anything, the robot walks the top
    model's known edges to its nearest pending gateway and takes it.
-3. **Loop.**  When the top model has no reachable gateway either, an LBE move
-   (``r = 1`` with probability ``p``).
+5. **Loop.**  When the top model has no reachable gateway either (or the belief
+   is empty), an LBE move (``r = 1`` with probability ``p`` at degree >= 3).
 
 **Halting.**  HALT when the top model is closed, has been first (same edges)
-for ``halt_after`` consecutive steps, and no held model is refuted by any
-sequence of up to ``depth`` moves.  It never halts while the top model has a
-pending gateway.  ``halt=false`` turns the rule off.
+for ``halt_after`` (20) consecutive steps, and no two held models' *known*
+edges disagree on any sequence of up to ``depth`` moves from here (joins still
+to test are not counted: wrong, larger models keep arriving).  It never halts
+while the top model has a pending gateway (a closed model has none).
+``halt=false`` turns the rule off.
+
+Off by default, the alternatives measured in the README: ``branch_cost`` (0)
+charges a sequence for the expected extra join children of the models it sends
+through a pending gateway (counted from the degrees observed, so it needs
+``test_joins``); ``n`` (0: off) is an N guard, passing over a sequence whose
+expected next level (held - refuted + extra children) would overflow ``n`` for
+one that fits (the shortest, best overflowing one when none does);
+``explore_below`` (0: off), checked before refuting, takes the top model's
+nearest gateway while the next level is expected to stay under that fraction
+of ``n``.
+
+The strategy reads only its belief and its own observations; it runs no
+manager of its own and asks for no larger N.
 """
 
 from __future__ import annotations
