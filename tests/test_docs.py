@@ -353,7 +353,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
             "tests/test_cli_run_infer.py::test_bad_arguments_are_one_line_errors_with_status_2", "r.code == 2")),
         (readme, "runs the three tracks", lambda: [t.name for t in load_competition("standard").tracks]
          == ["strategies", "managers", "halting"]),
-        (readme, "`topobench/competitions/standard.json`, version 2", lambda: load_competition("standard").version == "2"),
+        (readme, "`topobench/competitions/standard.json`, version 3", lambda: load_competition("standard").version == "3"),
         (readme, "HMA N = 100 (the paper's setting for Fig. 8)", lambda: hma_n and fig(8)),
         (readme, "(capped at 20 000 steps), on 25 worlds each of `paper-10-1.2` and `paper-10-1.6` and 6 each of "
                  "`hard-prism` and `hard-deg24`",
