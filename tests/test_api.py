@@ -131,7 +131,7 @@ def test_reproduce_lines_have_their_own_columns_and_kinds_never_mix(tmp_path):
 def test_export_round_trips_through_csv_and_parquet(tmp_path):
     rows = topobench.load_results(STANDARD, backend="records")
     r = run_cli("results", "export", str(STANDARD), "--format", "csv", "--out", str(tmp_path / "s.csv"))
-    assert r.code == 0 and "(454 rows)" in r.out, r.err
+    assert r.code == 0 and "(531 rows)" in r.out, r.err
     assert read_csv(tmp_path / "s.csv") == rows
     back = pd.read_csv(tmp_path / "s.csv")
     assert len(back) == len(rows) and list(back.columns) == [c for c, _ in columns()]
