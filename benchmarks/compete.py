@@ -110,8 +110,8 @@ def baseline_tree(folder: Path) -> Path:
     return exe
 
 
-def timed_compete(cli: list[str], label: str) -> tuple[float, int]:
-    """Wall time and trial count of ``cli compete standard`` into a fresh results file
+def timed_compete(cli: list[str], label: str, competition: str = "standard") -> tuple[float, int]:
+    """Wall time and trial count of ``cli compete COMPETITION`` into a fresh results file
     (run in an empty folder, so nothing is skipped and no committed file changes).
 
     A one-step ``run`` first, not timed: it compiles or loads that tree's numba kernels,
@@ -122,7 +122,7 @@ def timed_compete(cli: list[str], label: str) -> tuple[float, int]:
                         "--stop", "steps:5"], cwd=d, env=env, check=True, capture_output=True)
         load = os.getloadavg()[0]
         t0 = time.perf_counter()
-        subprocess.run([*cli, "compete", "standard", "--results", "r.jsonl", "--out", "lb"], cwd=d, env=env,
+        subprocess.run([*cli, "compete", competition, "--results", "r.jsonl", "--out", "lb"], cwd=d, env=env,
                        check=True, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
         trials = len(ResultsStore(Path(d) / "r.jsonl"))
@@ -135,14 +135,21 @@ def versus_baseline(folder: Path, rounds: int) -> None:
     """``compete standard`` wall time under 0.2.0 and under this tree, and their ratio (issue 15).
 
     The two alternate for ``rounds`` rounds and the best time of each is compared:
-    on a shared machine the least disturbed run is the closest to the tree's own cost."""
+    on a shared machine the least disturbed run is the closest to the tree's own cost.
+    Both run 0.2.0's ``standard`` competition file (454 trials), so the work is the
+    same: this tree's own ``standard`` has since grown (refute, 531 trials)."""
     old = baseline_tree(folder)
+    same = str(folder / "topobench" / "competitions" / "standard.json")
     print(f"compete standard, each tree's own CLI, fresh results, default workers ({os.cpu_count()} CPUs), "
           f"{rounds} round(s):")
     times: dict[str, list[float]] = {BASELINE_VERSION: [], "this": []}
     for _ in range(rounds):
-        times[BASELINE_VERSION].append(timed_compete([str(old)], BASELINE_VERSION)[0])
-        times["this"].append(timed_compete([sys.executable, "-m", "topobench"], "this")[0])
+        old_s, old_n = timed_compete([str(old)], BASELINE_VERSION, same)
+        new_s, new_n = timed_compete([sys.executable, "-m", "topobench"], "this", same)
+        if old_n != new_n:
+            raise SystemExit(f"the two trees ran different trial counts ({old_n} vs {new_n}): not comparable")
+        times[BASELINE_VERSION].append(old_s)
+        times["this"].append(new_s)
     best_old, best_new = min(times[BASELINE_VERSION]), min(times["this"])
     print(f"best: {BASELINE_VERSION} {best_old:.1f} s, this tree {best_new:.1f} s; "
           f"this tree vs {BASELINE_VERSION}: {best_new / best_old:.2f}x the wall time (goal <= 0.5)")

@@ -423,7 +423,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
          lambda: tuple(round(x, 2) for x in clopper_pearson(15, 15)) == (0.78, 1.0)),
         (readme, "with 95% intervals (as the board's", lambda: ci),
         (contrib, "a step takes more than 5 s", lambda: STEP_TIMEOUT == 5.0),
-        (contrib, "(95% Clopper–Pearson interval shown)", lambda: ci),
+        (contrib, "95% intervals shown", lambda: ci),
         (contrib, "the budget plus 1 GiB of address space", lambda: sandbox.AS_HEADROOM_MB == 1024),
         (contrib, "The budget is a cgroup v2 where", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),
         (contrib, "without cgroup v2,", lambda: "cgroup v2" in inspect.getsource(sandbox.Cgroup)),

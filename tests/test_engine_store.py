@@ -247,20 +247,25 @@ def _check_row_masks(eng: FastEngine) -> None:
 def test_row_pending_masks_match_the_records_along_random_walks(seed, n, steps, sigma, planar):
     """The row masks that join targets are found from stay exact through copies,
     joins, new vertices and the store's growth and compaction (models past 32
-    vertices span several words), and the ranked set is the reference engine's."""
+    vertices span several words), and the ranked set is the reference engine's.
+    At N = 400 only the masks are checked: the reference engine there took most
+    of this test's time, and the engines' agreement is the business of
+    test_engine's 800-example comparison (and test_the_one_call_replay below)."""
     world = generate("delaunay", seed, n=30, ratio=1.3)
     _, obs, acts = random_log(world, steps, seed, sigma=sigma)
     pol = Policy(n=n, use_features=sigma is not None, planar=planar)
     feats = (lambda o: None) if sigma is None else (lambda o: np.asarray(o.features))
     eng = FastEngine(pol, obs[0].degree, feats(obs[0]))
-    ref = ReferenceEngine(pol, obs[0].degree, feats(obs[0]))
+    ref = ReferenceEngine(pol, obs[0].degree, feats(obs[0])) if n <= 40 else None
     for a, o in zip(acts, obs[1:]):
         if not len(eng):
             break
         eng.step(a, o.degree, feats(o))
-        ref.step(a, o.degree, feats(o))
+        if ref is not None:
+            ref.step(a, o.degree, feats(o))
         _check_row_masks(eng)
-    assert eng.export() == ref.export()
+    if ref is not None:
+        assert eng.export() == ref.export()
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -325,10 +325,6 @@ def compete(
     from .harness.plan import validation_requests
 
     comp = load_competition(competition)
-    if executor == "local":  # its referee processes come from the trusted forkserver: start it meanwhile
-        from .harness.isolation import start_soon
-
-        start_soon()
     reg = _catalog(validation_requests(comp), sandbox)
     res_path = results or Path("results") / f"{comp.name}.jsonl"
     log = err if as_json else out

@@ -153,6 +153,13 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
     if torn is not None:
         console.print(f"note: dropped the torn last line {torn} of {results} (an interrupted write)")
     todo = [t for t in tasks if force or t.key not in store]
+    if todo and executor == "local":
+        # the referees come from the trusted forkserver: its preload (the kernels, the
+        # suites) overlaps with the contestants' start.  Not before: a competition that
+        # fails its checks, or has nothing left to run, never pays for it.
+        from .isolation import start_soon
+
+        start_soon()
     skipped = len(tasks) - len(todo)
     limits = Limits(comp.time_limit_s, comp.memory_mb, step_limit_s=comp.step_time_limit_s, sandbox=sandbox)
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "

@@ -75,8 +75,8 @@ def _context() -> Any:
 def start_soon() -> None:
     """Start the forkserver in the background: its preload (the kernels and the
     built-in suites, about a second) then overlaps with what the caller does
-    meanwhile — plugin discovery, planning — instead of delaying the first
-    trial.  Nothing to do on failure: the first :func:`_context` tries again and
+    meanwhile (``compete`` starts the contestants' sandboxes) instead of
+    delaying the first trial.  Nothing to do on failure: the first :func:`_context` tries again and
     reports it."""
     threading.Thread(target=_quietly_started, name="forkserver-start", daemon=True).start()
 
