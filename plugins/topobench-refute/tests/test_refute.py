@@ -146,3 +146,47 @@ def test_valid_actions_and_halts_only_on_closed_models_on_every_suites_first_wor
     assert r.status in ("ok", "exhausted"), r.reason
     assert _Watch.bad == []
     assert all(h.closed and h.pending == 0 for h in _Watch.halts)
+
+
+# The dense-world rules (opening, crowded, dense).  The top two stars differ only on r = 2, so the
+# refuting move is 2 while the LBE move (p = 1) at a degree-3 vertex is r = 1.
+def _split_on_2():
+    return _belief(_star(1, 2, 3), _star(1, 2, 4))
+
+
+def test_the_opening_takes_lbe_moves_then_refutes():
+    s = Refute(RefuteOptions(opening=2, p=1.0, halt=False))
+    s.reset(0)
+    assert [s.act(Observation(degree=3), _split_on_2()) for _ in range(3)] == [1, 1, 2]
+    s = Refute(RefuteOptions(p=1.0, halt=False))  # off by default
+    s.reset(0)
+    assert s.act(Observation(degree=3), _split_on_2()) == 2
+
+
+def test_dense_gates_the_opening_on_the_mean_degree_observed():
+    s = Refute(RefuteOptions(opening=5, dense=3.5, p=1.0, halt=False))
+    s.reset(0)
+    assert s.act(Observation(degree=3), _split_on_2()) == 2   # mean degree 3 < 3.5: no opening
+    s = Refute(RefuteOptions(opening=5, dense=3.0, p=1.0, halt=False))
+    s.reset(0)
+    assert s.act(Observation(degree=3), _split_on_2()) == 1   # mean 3 >= 3.0: the opening's LBE move
+
+
+def test_crowded_takes_an_lbe_move_instead_of_exploring_but_still_refutes():
+    # At vertex 0 (degree 3, arrived by port 0): ports 0 and 1 lead to known leaves, port 2 is
+    # pending, so exploring is r = 2; nothing refutes (one model).
+    h = _view([3, 1, 1], [(0, 0, 1, 0), (0, 1, 2, 0)], (0, 0), pending_ports=[(0, 2)])
+    assert path_to_gateway(h) == 2
+    s = Refute(RefuteOptions(p=1.0, halt=False))
+    s.reset(0)
+    assert s.act(Observation(degree=3), _belief(h)) == 2
+    s = Refute(RefuteOptions(crowded=0.01, p=1.0, halt=False))  # 1 held >= 0.01 * 100
+    s.reset(0)
+    assert s.act(Observation(degree=3), _belief(h)) == 1
+    s = Refute(RefuteOptions(crowded=0.5, p=1.0, halt=False))   # 1 held < 50: explores
+    s.reset(0)
+    assert s.act(Observation(degree=3), _belief(h)) == 2
+    # crowded, but a known-edge refutation exists: it is taken
+    s = Refute(RefuteOptions(crowded=0.01, p=1.0, halt=False))
+    s.reset(0)
+    assert s.act(Observation(degree=3), _split_on_2()) == 2

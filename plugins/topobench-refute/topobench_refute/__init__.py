@@ -90,6 +90,14 @@ class RefuteOptions(BaseModel):
     p: float = Field(0.99, ge=0.0, le=1.0, description="the LBE fallback's probability of r=1")
     halt: bool = Field(True, description="return HALT when the map is judged done")
     halt_after: int = Field(20, ge=1, description="steps the closed top model must stay first before halting")
+    opening: int = Field(0, ge=0, description="LBE moves (r=1 with probability p) for the first this many steps")
+    opening_held: float = Field(0.0, ge=0.0, le=1.0, description="after the opening, go on with LBE moves while "
+                                "at least this fraction of N (n, or 100) models are held (0: off)")
+    opening_max: int = Field(200, ge=0, description="the opening (with opening_held) ends after at most this many steps")
+    dense: float = Field(0.0, ge=0.0, description="the opening and crowded rules apply only while the mean degree "
+                         "observed so far is at least this (0: always)")
+    crowded: float = Field(0.0, ge=0.0, le=1.0, description="while at least this fraction of N (n, or 100) models "
+                           "are held: no join tests, and an LBE move instead of exploring (0: off)")
 
 
 class Model:
@@ -296,12 +304,18 @@ class Refute:
         self._stable = 0
         self._degrees: dict[int, int] = {}
         self._since_explore = 0
+        self._step = 0
+        self._opening = True
 
     def _prior(self) -> dict[int, float] | None:
         if not self.options.test_joins or not self._degrees:
             return None
         n = sum(self._degrees.values())
         return {k: c / n for k, c in sorted(self._degrees.items())}
+
+    def _mean_degree(self) -> float:
+        n = sum(self._degrees.values())
+        return sum(k * c for k, c in self._degrees.items()) / n if n else 0.0
 
     def _lbe(self, d: int) -> int:
         if d >= 3:
@@ -312,6 +326,15 @@ class Refute:
         d = observation.degree
         o = self.options
         self._degrees[d] = self._degrees.get(d, 0) + 1
+        self._step += 1
+        dense = o.dense <= 0 or self._mean_degree() >= o.dense
+        if self._opening and dense:
+            if self._step <= o.opening:
+                return self._lbe(d)
+            if (o.opening_held > 0 and self._step <= o.opening_max and belief is not None
+                    and len(belief) >= o.opening_held * (o.n or 100)):
+                return self._lbe(d)
+            self._opening = False
         hyps = belief.top(o.top_k) if belief is not None and len(belief) else ()
         if not hyps:
             return self._lbe(d)
@@ -341,10 +364,13 @@ class Refute:
             if len(belief) + change <= o.explore_below * o.n:
                 return gateway
         room = None if o.n == 0 else float(o.n - len(belief))
-        gain, plan = best_plan(models, weights, o.depth, prior,
+        crowd = dense and o.crowded > 0 and len(belief) >= o.crowded * (o.n or 100)
+        gain, plan = best_plan(models, weights, o.depth, None if crowd else prior,
                                o.branch_cost, room)
         if gain > 0.0:
             return plan[0]
+        if crowd:
+            return self._lbe(d)
         if gateway is not None:
             return gateway
         return self._lbe(d)
