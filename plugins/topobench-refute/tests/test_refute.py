@@ -59,7 +59,7 @@ def test_takes_the_move_that_splits_the_weighted_mass_not_the_top_pair():
     w = [1.0] * len(models)
     assert score_sequence([(2,), (2,)] + [(2,)] * 4 + [(4,)] * 4, w) > score_sequence([(3,), (4,)] + [(3,)] * 8, w)
     assert best_plan(models, w, depth=1)[1] == (1,)
-    s = Refute(RefuteOptions(halt=False))
+    s = Refute(RefuteOptions(halt=False, opening=0))
     s.reset(0)
     assert s.act(Observation(degree=3), _belief(*top, *rest)) == 1
 
@@ -94,7 +94,7 @@ def test_the_guard_refuses_a_move_that_would_overflow_n():
 def test_heads_for_a_pending_gateway_when_nothing_refutes():
     h = _view([1, 2, 2], [(0, 0, 1, 0), (1, 1, 2, 0)], (0, 0), pending_ports=[(2, 1)])
     assert path_to_gateway(h) == 0
-    s = Refute(RefuteOptions())
+    s = Refute(RefuteOptions(opening=0))
     s.reset(0)
     assert s.act(Observation(degree=1), _belief(h)) == 0
 
@@ -158,7 +158,10 @@ def test_the_opening_takes_lbe_moves_then_refutes():
     s = Refute(RefuteOptions(opening=2, p=1.0, halt=False))
     s.reset(0)
     assert [s.act(Observation(degree=3), _split_on_2()) for _ in range(3)] == [1, 1, 2]
-    s = Refute(RefuteOptions(p=1.0, halt=False))  # off by default
+    s = Refute(RefuteOptions(p=1.0, halt=False))  # on by default: 80 steps on dense worlds
+    s.reset(0)
+    assert s.act(Observation(degree=3), _split_on_2()) == 1   # mean degree 3 >= dense 3.0: the LBE opening
+    s = Refute(RefuteOptions(p=1.0, halt=False, opening=0))   # the 0.1.0 walk
     s.reset(0)
     assert s.act(Observation(degree=3), _split_on_2()) == 2
 
@@ -177,16 +180,16 @@ def test_crowded_takes_an_lbe_move_instead_of_exploring_but_still_refutes():
     # pending, so exploring is r = 2; nothing refutes (one model).
     h = _view([3, 1, 1], [(0, 0, 1, 0), (0, 1, 2, 0)], (0, 0), pending_ports=[(0, 2)])
     assert path_to_gateway(h) == 2
-    s = Refute(RefuteOptions(p=1.0, halt=False))
+    s = Refute(RefuteOptions(p=1.0, halt=False, opening=0, crowded=0))
     s.reset(0)
     assert s.act(Observation(degree=3), _belief(h)) == 2
-    s = Refute(RefuteOptions(crowded=0.01, p=1.0, halt=False))  # 1 held >= 0.01 * 100
+    s = Refute(RefuteOptions(crowded=0.01, opening=0, p=1.0, halt=False))  # 1 held >= 0.01 * 100
     s.reset(0)
     assert s.act(Observation(degree=3), _belief(h)) == 1
-    s = Refute(RefuteOptions(crowded=0.5, p=1.0, halt=False))   # 1 held < 50: explores
+    s = Refute(RefuteOptions(crowded=0.5, opening=0, p=1.0, halt=False))   # 1 held < 50: explores
     s.reset(0)
     assert s.act(Observation(degree=3), _belief(h)) == 2
     # crowded, but a known-edge refutation exists: it is taken
-    s = Refute(RefuteOptions(crowded=0.01, p=1.0, halt=False))
+    s = Refute(RefuteOptions(crowded=0.01, opening=0, p=1.0, halt=False))
     s.reset(0)
     assert s.act(Observation(degree=3), _split_on_2()) == 2

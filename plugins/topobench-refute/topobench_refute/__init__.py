@@ -7,6 +7,14 @@ above the truth it is gone for good.  This strategy spends its steps on
 refuting held models and explores only when nothing it can reach refutes any.
 At every step, in this order:
 
+0. **Opening** (``opening`` = 80 steps, on dense worlds): LBE moves (``r = 1``
+   with probability ``p``).  LBE's face walks return to known places within a
+   few steps, so small wrong models are refuted while few are held; refute
+   0.1.0's opening entered a new place at almost every step and lost the truth
+   below rank N in the first 9-40 steps on dense 10-node worlds.  The opening
+   and the crowded rule apply only while the mean degree observed so far is
+   at least ``dense`` (3.0): on sparse worlds (30 nodes, density 1.2) long
+   face walks lose the truth instead.  ``opening=0 crowded=0`` is refute 0.1.0.
 1. **Halt** (see below), when the rule says the map is done.
 2. **Patience.**  Once ``patience`` (30) steps of any kind have passed since the
    trial began or since this rule last took a gateway, it walks the top
@@ -31,6 +39,10 @@ At every step, in this order:
    place is not the one it claims.  The shortest sequences that refute
    anything win (one move, then two, ...); among them the best (lower actions
    first on ties); its first move is taken.
+3b. **Crowded** (``crowded`` = 0.5, with ``dense``): while at least that
+   fraction of N (``n``, or 100) models is held, join tests are not counted
+   (only known-edge refutations), and when nothing refutes it takes an LBE
+   move instead of exploring.
 4. **Explore.**  When no sequence refutes anything, the robot walks the top
    model's known edges to its nearest pending gateway and takes it.
 5. **Loop.**  When the top model has no reachable gateway either (or the belief
@@ -90,13 +102,14 @@ class RefuteOptions(BaseModel):
     p: float = Field(0.99, ge=0.0, le=1.0, description="the LBE fallback's probability of r=1")
     halt: bool = Field(True, description="return HALT when the map is judged done")
     halt_after: int = Field(20, ge=1, description="steps the closed top model must stay first before halting")
-    opening: int = Field(0, ge=0, description="LBE moves (r=1 with probability p) for the first this many steps")
+    opening: int = Field(80, ge=0, description="LBE moves (r=1 with probability p) for the first this many steps "
+                         "(0: off, refute 0.1.0's walk)")
     opening_held: float = Field(0.0, ge=0.0, le=1.0, description="after the opening, go on with LBE moves while "
                                 "at least this fraction of N (n, or 100) models are held (0: off)")
     opening_max: int = Field(200, ge=0, description="the opening (with opening_held) ends after at most this many steps")
-    dense: float = Field(0.0, ge=0.0, description="the opening and crowded rules apply only while the mean degree "
+    dense: float = Field(3.0, ge=0.0, description="the opening and crowded rules apply only while the mean degree "
                          "observed so far is at least this (0: always)")
-    crowded: float = Field(0.0, ge=0.0, le=1.0, description="while at least this fraction of N (n, or 100) models "
+    crowded: float = Field(0.5, ge=0.0, le=1.0, description="while at least this fraction of N (n, or 100) models "
                            "are held: no join tests, and an LBE move instead of exploring (0: off)")
 
 
