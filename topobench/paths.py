@@ -16,6 +16,13 @@ from pathlib import Path
 from .errors import OptionError
 
 
+def cache_home() -> Path:
+    """The folder topobench keeps its caches in (the compiled kernels for the
+    sandboxes, the plugins' discovery answers): ``$XDG_CACHE_HOME/topobench``,
+    else ``~/.cache/topobench``."""
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "topobench"
+
+
 def _existing_ancestor(p: Path) -> Path:
     for a in p.absolute().parents:
         if a.exists():

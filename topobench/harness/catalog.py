@@ -270,6 +270,11 @@ def _run_discovery(plugin: str, request: dict[str, Any], sandbox: str, timeout_s
         os.unlink(out.name)
 
 
+def _storable(doc: _DiscoveryDoc) -> bool:
+    """A clean answer: no failure, no conflict (only these are kept, or served, from the cache)."""
+    return not doc.failures and doc.conflict is None
+
+
 def _cached_discovery(plugin: str, dist: Distribution, request: dict[str, Any], sandbox: str,
                       timeout_s: float) -> _DiscoveryDoc:
     """:func:`_run_discovery`, or its stored answer when nothing it depends on has
@@ -285,10 +290,10 @@ def _cached_discovery(plugin: str, dist: Distribution, request: dict[str, Any], 
             doc = _DiscoveryDoc.model_validate_json(raw)
         except ValidationError:
             doc = None
-        if doc is not None and doc.plugin == plugin and not doc.failures and doc.conflict is None:
+        if doc is not None and doc.plugin == plugin and _storable(doc):
             return doc
     doc = _run_discovery(plugin, request, sandbox, timeout_s)
-    if not doc.failures and doc.conflict is None:
+    if _storable(doc):
         discovery_cache.store(folder, key, doc.model_dump_json().encode())
     return doc
 

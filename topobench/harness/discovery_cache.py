@@ -47,6 +47,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from ..paths import cache_home
+
 CACHE_ENV = "TOPOBENCH_DISCOVERY_CACHE"
 OFF = frozenset({"0", "off", "no", "false"})
 #: variables that change with the caller's moment, not with what a plugin computes
@@ -64,8 +66,7 @@ def cache_dir(sandbox: str) -> Path | None:
         return None
     if raw.strip():
         return Path(raw)
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "topobench" / "discovery"
+    return cache_home() / "discovery"
 
 
 def _requirement_versions(dist_name: str) -> list[tuple[str, str]]:

@@ -76,8 +76,8 @@ def start_soon() -> None:
     """Start the forkserver in the background: its preload (the kernels and the
     built-in suites, about a second) then overlaps with what the caller does
     meanwhile (``compete`` starts the contestants' sandboxes) instead of
-    delaying the first trial.  Nothing to do on failure: the first :func:`_context` tries again and
-    reports it."""
+    delaying the first trial.  Nothing to do on failure: the first
+    :func:`_context` tries again and reports it."""
     threading.Thread(target=_quietly_started, name="forkserver-start", daemon=True).start()
 
 

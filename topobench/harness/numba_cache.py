@@ -18,6 +18,7 @@ import threading
 from pathlib import Path
 
 from ..errors import InfrastructureError
+from ..paths import cache_home
 
 #: single-threaded numeric libraries: threads count against a sandbox's task budget
 #: (the kernel's RLIMIT_NPROC counts threads) and would share one CPU anyway
@@ -34,8 +35,7 @@ def numba_cache_dir() -> Path:
     if override:
         return Path(override)
     tag = hashlib.sha256(str(Path(__file__).resolve().parent.parent).encode()).hexdigest()[:12]
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "topobench" / f"numba-{tag}"
+    return cache_home() / f"numba-{tag}"
 
 
 def source_stamp() -> str:
