@@ -73,3 +73,9 @@ def test_reproduce_quick_writes_its_own_report_and_never_replaces_a_full_one(tmp
     assert r.err.strip().splitlines() == [
         f"topobench: error: --quick would replace {full}, the report of a full run; give --out another file"]
     assert full.read_text() == before
+    r = run_cli("reproduce", "fig14", "--worlds", "1", "--out", str(full), env={"TOPOBENCH_PLUGINS": ""}, cwd=tmp_path)
+    assert r.code == 2 and r.err.strip().splitlines() == [
+        f"topobench: error: --worlds would replace {full}, the report of a full run; give --out another file"]
+    assert full.read_text() == before
+    r = run_cli("reproduce", "fig14", "--worlds", "0", env={"TOPOBENCH_PLUGINS": ""}, cwd=tmp_path)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "--worlds" in r.err, r.err

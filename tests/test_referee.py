@@ -516,10 +516,11 @@ def test_installing_a_package_enrols_nothing(tmp_path, site):
                 env=_env(site, "attack"))
     assert r.code == 0, r.err
     assert {rec["entry"] for rec in ResultsStore(tmp_path / "r.jsonl").values()} == {"bft", "bfet", "lbe"}
-    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r2.jsonl"), "--out", str(tmp_path / "lb"),
+    r = run_cli("compete", str(comp), "--results", str(tmp_path / "r.jsonl"), "--out", str(tmp_path / "lb"),
                 "--entry", "honest", env=_env(site, "attack"))
-    assert r.code == 0, r.err  # --entry adds the named entry beside the track's own, the baselines
-    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r2.jsonl").values()} == {"bft", "bfet", "lbe", "honest"}
+    assert r.code == 0, r.err  # --entry adds the named entry beside the track's own, the baselines (kept, not rerun)
+    assert "4 trials, 3 already in" in r.out and "running 1 " in r.out, r.out
+    assert {rec["entry"] for rec in ResultsStore(tmp_path / "r.jsonl").values()} == {"bft", "bfet", "lbe", "honest"}
     r = run_cli("compete", str(comp), "--results", str(tmp_path / "r4.jsonl"), "--out", str(tmp_path / "lb"),
                 "--entry", "honest", "--only", env=_env(site, "attack"))
     assert r.code == 0, r.err  # --only: the named entry alone

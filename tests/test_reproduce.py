@@ -1,5 +1,7 @@
 """``topobench reproduce --quick``: every implemented experiment produces its section."""
 
+import json
+
 import pytest
 
 from topobench.reproduce import EXPERIMENTS, tasks_of
@@ -9,18 +11,22 @@ from helpers import run_cli
 
 
 def test_quick_reproduction_writes_every_section_beside_the_papers_numbers(tmp_path):
+    """Every experiment end to end, on one world per row of the quick grid (``--worlds 1``:
+    the quick grid's own trials, a fifth of them)."""
     report = tmp_path / "lb" / "paper-reproduction.md"
-    r = run_cli("reproduce", "--quick", "--out", str(report), "--results", str(tmp_path / "res"),
+    r = run_cli("reproduce", "--quick", "--worlds", "1", "--out", str(report), "--results", str(tmp_path / "res"),
                 env={"TOPOBENCH_PLUGINS": ""}, timeout=900)
     assert r.code == 0, r.err
     text = report.read_text()
     for exp in EXPERIMENTS.values():
         assert f"## {exp.title}" in text and exp.paper in text
+        n = len(tasks_of(exp, True, 1))
+        assert f"*Run:* capped: at most 1 world per row of the quick grid, {n} trials" in text
     assert "7027 of 10 000" in text and "0.2 / 0.5 / 1.0" in text
     assert (tmp_path / "lb" / "paper-reproduction" / "fig8.png").exists() or "![fig8]" not in text
-    again = run_cli("reproduce", "fig14", "--quick", "--out", str(report), "--results", str(tmp_path / "res"),
-                    env={"TOPOBENCH_PLUGINS": ""})
-    n = len(tasks_of(EXPERIMENTS["fig14"], True))
+    again = run_cli("reproduce", "fig14", "--quick", "--worlds", "1", "--out", str(report), "--results",
+                    str(tmp_path / "res"), env={"TOPOBENCH_PLUGINS": ""})
+    n = len(tasks_of(EXPERIMENTS["fig14"], True, 1))
     assert f"{n} trials, {n} already done, running 0" in again.out
     assert report.read_text().count("\n## ") == len(EXPERIMENTS)  # the other sections are kept
     for reading in ("trace/std", "spectral/variance", "frobenius/std"):   # a row per reading of the metric
@@ -107,6 +113,32 @@ def test_quick_grids_are_smaller_and_keys_unique():
         quick, full = tasks_of(exp, True), tasks_of(exp, False)
         assert 0 < len(quick) <= len(full)
         assert len({t.key for t in full}) == len(full)
+
+
+def _row_worlds(tasks) -> dict[str, list[str]]:
+    rows: dict[str, list[str]] = {}
+    for t in tasks:
+        worlds = rows.setdefault(json.dumps(t.ident["labels"], sort_keys=True), [])
+        if t.spec.world not in worlds:
+            worlds.append(t.spec.world)
+    return rows
+
+
+@pytest.mark.parametrize("quick", [True, False])
+def test_a_world_cap_keeps_each_rows_first_worlds_with_all_their_seeds_and_their_keys(quick):
+    for exp in EXPERIMENTS.values():
+        whole = tasks_of(exp, quick)
+        for cap in (1, 2):
+            kept = tasks_of(exp, quick, cap)
+            rows, whole_rows = _row_worlds(kept), _row_worlds(whole)
+            assert rows.keys() == whole_rows.keys()  # every row of the report keeps a trial
+            assert all(rows[r] == whole_rows[r][:cap] for r in rows)
+            # the same tasks, in the grid's order: every seed of a kept world, nothing else
+            assert [t.key for t in kept] == [t.key for t in whole
+                                             if t.spec.world in rows[json.dumps(t.ident["labels"], sort_keys=True)]]
+    table2 = tasks_of(EXPERIMENTS["table2"], True, 1)
+    assert len(table2) == 5 and len({t.spec.world for t in table2}) == 1  # one world, its five seeds
+    assert len(tasks_of(EXPERIMENTS["fig8"], True, 2)) == len(tasks_of(EXPERIMENTS["fig8"], True)) // 5
 
 
 # -- the trial kinds of Table I, Fig. 13 and Table III ------------------------------------------------

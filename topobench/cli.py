@@ -539,9 +539,12 @@ def results_repair(
 
 @app.command()
 def reproduce(
-    names: list[str] = typer.Argument(None, help="experiments (default: all implemented): fig8 fig11 fig12 table2 "
-                                                 "fig16 fig17 table4 fig14"),
+    names: list[str] = typer.Argument(None, help="experiments (default: all): fig8 table1 fig11 fig12 fig13 table2 "
+                                                 "table3 fig16 fig17 table4 fig14 planar"),
     quick: bool = typer.Option(False, "--quick", help="reduced trial counts: minutes instead of the paper's counts"),
+    worlds: Optional[int] = typer.Option(None, "--worlds", min=1,
+                                         help="at most K worlds per row of the report, each with all its seeds "
+                                              "(a smoke run; the same trials as the uncapped grid's first ones)"),
     report: Optional[Path] = typer.Option(None, "--out", help="the report (default results/paper-reproduction.md, "
                                                              "results/paper-reproduction-quick.md with --quick)"),
     results: Path = typer.Option(Path("results/reproduce"), "--results", help="folder of resumable results"),
@@ -554,7 +557,7 @@ def reproduce(
 
     restrict_to_builtins()  # the experiments run built-in entries only
     console = out
-    path = run_reproduce(list(names or []), quick, report, results, console, executor, workers)
+    path = run_reproduce(list(names or []), quick, report, results, console, executor, workers, worlds)
     console.print(f"wrote {path}", markup=False)
 
 

@@ -26,7 +26,9 @@ Port = tuple[int, int]  # (vertex, port in that vertex's own frame)
 @dataclass
 class Hyp:
     degrees: list[int]
-    partner: list[list[Port | None]]  # partner[v][p]: the joined port, or None (pending)
+    #: partner[v][p]: the joined port, or None (pending).  A copy shares the rows with its
+    #: parent; a row is replaced, never edited, where a child changes it (:meth:`join`)
+    partner: list[list[Port | None]]
     position: Port                    # (vertex, reference port)
     counts: list[int] = field(default_factory=list)       # feature statistics per vertex
     sums: list[np.ndarray] = field(default_factory=list)
@@ -37,11 +39,21 @@ class Hyp:
 
     @property
     def pending(self) -> int:
-        return sum(p is None for ports in self.partner for p in ports)
+        return sum(ports.count(None) for ports in self.partner)
 
     def copy(self) -> "Hyp":
-        return Hyp(list(self.degrees), [list(p) for p in self.partner], self.position,
+        """A child to edit: its own lists, sharing the parent's rows of ``partner``
+        (copying every row of every child was most of this engine's time)."""
+        return Hyp(list(self.degrees), list(self.partner), self.position,
                    list(self.counts), list(self.sums), list(self.outers), self.theta)
+
+    def join(self, a: Port, b: Port) -> None:
+        """Join port ``a`` to port ``b``, each row it changes first replaced by its own copy."""
+        (v, p), (w, s) = a, b
+        self.partner[v] = list(self.partner[v])
+        self.partner[v][p] = b
+        self.partner[w] = list(self.partner[w])
+        self.partner[w][s] = a
 
     def observe(self, v: int, f: np.ndarray | None, norm: int) -> None:
         """Add feature vector ``f`` to vertex ``v`` (a new vertex when ``v`` is the
@@ -90,7 +102,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, nor
         for s in range(d):
             if h.partner[w][s] is None and (w, s) != (v, p):
                 c = h.copy()
-                c.partner[v][p], c.partner[w][s] = (w, s), (v, p)
+                c.join((v, p), (w, s))
                 c.position = (w, s)
                 c.observe(w, f, norm)
                 c.genus_raised = planar and not join_keeps_planar(code, h.degrees, stride, v, p, w, s)
@@ -99,7 +111,7 @@ def children(h: Hyp, r: int, d: int, f: np.ndarray | None, multigraph: bool, nor
     new = len(c.degrees)
     c.degrees.append(d)
     c.partner.append([None] * d)
-    c.partner[v][p], c.partner[new][0] = (new, 0), (v, p)
+    c.join((v, p), (new, 0))
     c.position = (new, 0)
     c.observe(new, f, norm)
     out.append(c)

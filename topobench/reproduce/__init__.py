@@ -302,12 +302,30 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in [
 ]}
 
 
-def tasks_of(exp: Experiment, quick: bool) -> list[Task]:
+def capped(grid: Grid, worlds: int | None) -> Grid:
+    """The grid with at most ``worlds`` distinct worlds per group of labels (a row of the
+    report), the first ones in the grid's order, each with all its trials (seeds); None:
+    the whole grid.  A smoke run: the kept tasks are the same tasks (the same keys), so
+    a later uncapped run of the same grid resumes them."""
+    if worlds is None:
+        return grid
+    seen: dict[str, set[str]] = {}
+    out: Grid = []
+    for labels, spec in grid:
+        kept = seen.setdefault(json.dumps(labels, sort_keys=True), set())
+        if spec.world in kept or len(kept) < worlds:
+            kept.add(spec.world)
+            out.append((labels, spec))
+    return out
+
+
+def tasks_of(exp: Experiment, quick: bool, worlds: int | None = None) -> list[Task]:
     """The experiment's tasks, keyed like a competition's: by experiment, labels, the
     trial's every setting and topobench's version (a release that changes behaviour
-    reruns everything; a rerun of the same version resumes)."""
+    reruns everything; a rerun of the same version resumes); ``worlds`` caps the worlds
+    per row (:func:`capped`) without changing any task's key."""
     out = []
-    for labels, spec in exp.grid(quick):
+    for labels, spec in capped(exp.grid(quick), worlds):
         ident = {"experiment": exp.name, "quick": quick, "labels": labels, "spec": spec.model_dump(mode="json"),
                  "topobench": __version__}
         key = hashlib.sha256(json.dumps(ident, sort_keys=True, separators=(",", ":")).encode()).hexdigest()

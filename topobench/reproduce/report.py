@@ -21,9 +21,11 @@ LIMITS = Limits(time_limit_s=900, memory_mb=3072)
 
 
 def run_experiment(exp: Experiment, quick: bool, results_dir: Path, console: Console, executor: str = "local",
-                   workers: int | None = None, scheduler: str | None = None) -> list[dict[str, Any]]:
-    """Run what the store lacks; return this experiment's records (resumable)."""
-    tasks = tasks_of(exp, quick)
+                   workers: int | None = None, scheduler: str | None = None,
+                   worlds: int | None = None) -> list[dict[str, Any]]:
+    """Run what the store lacks; return this experiment's records (resumable); ``worlds``
+    caps the worlds per row (:func:`~topobench.reproduce.capped`)."""
+    tasks = tasks_of(exp, quick, worlds)
     with ResultsStore(results_dir / f"{exp.name}{'-quick' if quick else ''}.jsonl", lock=True) as store:
         if (torn := store.drop_torn_line()) is not None:
             console.print(f"note: dropped the torn last line {torn} of {store.path} (an interrupted write)")
@@ -244,12 +246,21 @@ NOTES: dict[str, str] = {
 }
 
 
-def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Path | None, report_dir: Path) -> str:
+def run_label(quick: bool, worlds: int | None) -> str:
+    """What a section says about its run; only the paper's whole grid is ``full``
+    (:data:`FULL_RUN`), which a reduced run never replaces."""
+    if worlds is None:
+        return "quick (reduced trial counts)" if quick else "full (the paper’s counts)"
+    return f"capped: at most {worlds} world{'s' * (worlds != 1)} per row of the {'quick' if quick else 'paper’s'} grid"
+
+
+def section(exp: Experiment, quick: bool, rows: list[dict[str, Any]], image: Path | None, report_dir: Path,
+            worlds: int | None = None) -> str:
     shown = exp.columns or ("trials", "solved", "ci", "rank1_of_solved", "median_cover", "mean_cover", "wall_s")
     cols = [*exp.group_by, *(("paper",) if exp.paper_values else ()), *shown, "failures"]
     rows = [{**r, "paper": exp.paper_value(r)} for r in rows]
     cols = [c for c in cols if any(r.get(c) is not None for r in rows)]
-    lines = [f"## {exp.title}", "", f"*Run:* {'quick (reduced trial counts)' if quick else 'full (the paper’s counts)'}, "
+    lines = [f"## {exp.title}", "", f"*Run:* {run_label(quick, worlds)}, "
              f"{sum(r['trials'] for r in rows)} trials, topobench {__version__}.", "", f"*Paper:* {exp.paper}", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     def order(r: dict[str, Any]) -> tuple:
@@ -303,24 +314,29 @@ FULL_RUN = "*Run:* full"
 
 
 def default_report(quick: bool) -> Path:
-    """Where a report goes without ``--out``: under the git-ignored ``results/``, a quick
-    run beside (never over) a full one."""
+    """Where a report goes without ``--out``: under the git-ignored ``results/``, a reduced
+    (quick or capped) run beside (never over) a full one."""
     return Path("results") / ("paper-reproduction-quick.md" if quick else "paper-reproduction.md")
 
 
 def reproduce(names: list[str], quick: bool, out: Path | None, results_dir: Path, console: Console,
-              executor: str = "local", workers: int | None = None) -> Path:
+              executor: str = "local", workers: int | None = None, worlds: int | None = None) -> Path:
     """Run the experiments and write the report to ``out`` (default :func:`default_report`);
-    its plots go into the folder named after the report beside it.  A quick run
-    refuses to replace a report of a full one."""
+    its plots go into the folder named after the report beside it.  A reduced run
+    (``quick``, or ``worlds``: at most that many worlds per row) refuses to replace a
+    report of a full one."""
     from ..errors import OptionError
 
     unknown = [n for n in names if n not in EXPERIMENTS]
     if unknown:
         raise OptionError(f"unknown experiment {unknown[0]!r}; known: {', '.join(EXPERIMENTS)}")
-    out = out or default_report(quick)
-    if quick and out.is_file() and FULL_RUN in out.read_text():
-        raise OptionError(f"--quick would replace {out}, the report of a full run; give --out another file")
+    if worlds is not None and worlds < 1:
+        raise OptionError(f"--worlds must be at least 1, not {worlds}")
+    reduced = quick or worlds is not None
+    out = out or default_report(reduced)
+    if reduced and out.is_file() and FULL_RUN in out.read_text():
+        flag = "--quick" if quick else "--worlds"
+        raise OptionError(f"{flag} would replace {out}, the report of a full run; give --out another file")
     from ..harness.executors import check_executor
     from ..paths import check_output_dir, check_output_file
 
@@ -331,9 +347,9 @@ def reproduce(names: list[str], quick: bool, out: Path | None, results_dir: Path
     sections = {}
     for name in names or list(EXPERIMENTS):
         exp = EXPERIMENTS[name]
-        records = run_experiment(exp, quick, results_dir, console, executor, workers)
+        records = run_experiment(exp, quick, results_dir, console, executor, workers, worlds=worlds)
         rows = summarise(exp, records)
         image = plot(exp, rows, out.parent / out.stem / f"{exp.name}.png")
-        sections[name] = section(exp, quick, rows, image, out.parent)
+        sections[name] = section(exp, quick, rows, image, out.parent, worlds)
     return write_report(sections, out)
 
