@@ -1,6 +1,10 @@
 """Paired comparison of the beyond2 board's entries against LBE, and the steps plot.
 
-    python plugins/topobench-refute/compare.py [RESULTS] [--plot OUT.png]
+    python plugins/topobench-refute/compare.py [RESULTS ...] [--version ENTRY=V ...] [--plot OUT.png]
+
+Several RESULTS files are read together; ``--version refute=0.2.0`` keeps only the rows of
+entry ``refute`` whose plugin version is 0.2.0 (the other entries' rows are kept as they
+are).  A (track, suite, entry, world) given twice is an error.
 
 For each track and suite: the fraction solved and top-equivalent per entry with a 95%
 percentile-bootstrap interval over worlds, the median steps with its bootstrap interval,
@@ -23,10 +27,18 @@ HERE = Path(__file__).parent
 BASE = "lbe"
 
 
-def load(path: Path) -> dict:
+def load(paths: Path | list[Path], versions: dict[str, str] | None = None) -> dict:
     out: dict = {}
-    for line in path.read_text().splitlines():
+    versions = versions or {}
+    lines = [line for path in ([paths] if isinstance(paths, Path) else paths)
+             for line in path.read_text().splitlines()]
+    for line in lines:
         r = json.loads(line)
+        if r["entry"] in versions and r.get("plugin_version") != versions[r["entry"]]:
+            continue
+        if r["world"] in out.get((r["track"], r["suite"]), {}).get(r["entry"], {}):
+            raise SystemExit(f"{r['entry']} {r['track']} {r['suite']} world {r['world']} given twice "
+                             "(keep one version with --version ENTRY=V)")
         res = r["result"]
         steps = res["steps"] if r["track"] == "halting" else (res["cover_step"] if res["cover_step"] is not None else res["steps"])
         out.setdefault((r["track"], r["suite"]), {}).setdefault(r["entry"], {})[r["world"]] = (
@@ -85,7 +97,7 @@ def table(data: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(data: dict, out: Path) -> None:
+def plot(data: dict, out: Path, versions: dict[str, str] | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -96,7 +108,7 @@ def plot(data: dict, out: Path) -> None:
         by = data[key]
         for entry in sorted(by, key=lambda e: (e != BASE, e)):
             st = np.sort([r[2] for r in by[entry].values()])
-            ax.step(st, np.arange(1, len(st) + 1) / len(st), where="post", label=entry)
+            ax.step(st, np.arange(1, len(st) + 1) / len(st), where="post", label=entry + (f" {versions[entry]}" if versions and entry in versions else ""))
         ax.set_xscale("log")
         ax.set_title(f"{key[0]}: {key[1]}", fontsize=9)
         ax.set_xlabel("steps" + (" (to HALT, cap 5000)" if key[0] == "halting" else " to edge coverage"))
@@ -112,8 +124,11 @@ if __name__ == "__main__":
     out = None
     if "--plot" in args:
         i = args.index("--plot"); out = Path(args[i + 1]); del args[i:i + 2]
-    path = Path(args[0]) if args else HERE / "results" / "beyond2.results.jsonl"
-    data = load(path)
+    versions = {}
+    while "--version" in args:
+        i = args.index("--version"); k, _, v = args[i + 1].partition("="); versions[k] = v; del args[i:i + 2]
+    paths = [Path(a) for a in args] or [HERE / "results" / "beyond2.results.jsonl"]
+    data = load(paths, versions)
     print(table(data))
     if out is not None:
-        plot(data, out)
+        plot(data, out, versions)
