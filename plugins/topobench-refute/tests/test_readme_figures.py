@@ -51,3 +51,72 @@ def test_the_readme_board_table_is_the_committed_paper_board():
             cover = cover.replace(" ", "")  # as the board prints it: whole steps unless given
             assert cover == (f"{row['median_cover']:.1f}" if "." in cover else f"{row['median_cover']:.0f}"), \
                 (suite, entry)
+
+
+# --- the "Against the goal" table: refute's beyond2 trials paired with LBE's ------------------
+
+GOAL = "## Against the goal"
+RESULTS = HERE / "results"
+OURS = RESULTS / f"beyond2-refute-{REFUTE_VERSION}.results.jsonl"
+THEIRS = RESULTS / "beyond2.results.jsonl"  # LBE's (and infogain's) rows of the same competition
+TRACKS = {"coverage": "strategies", "halting": "halting"}
+# "0.98 vs 0.96 (+0.02 [+0.00, +0.05])": refute, LBE, the paired difference and its interval
+PAIR = re.compile(r"^(\d\.\d\d) vs (\d\.\d\d) \(([+−-]\d\.\d\d) \[([+−-]\d\.\d\d), ([+−-]\d\.\d\d)\]\)$")
+# "142 (1 323)": refute's median steps (LBE's)
+STEPS = re.compile(r"^([\d ]+) \(([\d ]+)\)$")
+# "yes (1/9)": at most a fifth of LBE's median, and the ratio rounded
+FIFTH = re.compile(r"^(yes|no) \(1/(\d+)\)$")
+
+
+def _compare():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("refute_compare", HERE / "compare.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _goal_rows() -> list[list[str]]:
+    text = (HERE / "README.md").read_text()
+    assert GOAL in text
+    section = text.split(GOAL, 1)[1]
+    assert f"({REFUTE_VERSION})" in section.splitlines()[0]
+    body = section.split("\n## ", 1)[0]
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in body.splitlines()
+            if line.startswith(("| coverage", "| halting"))]
+    assert len(rows) == 4
+    return rows
+
+
+def _signed(x: str) -> str:
+    return x.replace("−", "-")
+
+
+@pytest.mark.skipif(not (OURS.is_file() and THEIRS.is_file()), reason="the beyond2 results are not beside the README")
+def test_the_readme_goal_table_is_the_committed_beyond2_results():
+    import numpy as np
+
+    compare = _compare()
+    data = compare.load([THEIRS, OURS], {"refute": REFUTE_VERSION})
+    for track, suite, solved_cell, top_cell, steps_cell, fifth_cell in _goal_rows():
+        by = data[(TRACKS[track], suite)]
+        worlds = sorted(by["refute"])
+        assert worlds == sorted(by["lbe"]) and len(worlds) == 100, (track, suite)
+        ours = [by["refute"][w] for w in worlds]
+        lbe = [by["lbe"][w] for w in worlds]
+        for i, cell in ((0, solved_cell), (1, top_cell)):
+            m = PAIR.match(cell)
+            assert m, (track, suite, cell)
+            a = np.array([r[i] for r in ours]); b = np.array([r[i] for r in lbe])
+            mean, lo, hi = compare.paired(a, b)
+            assert list(m.groups()[:2]) == [f"{a.mean():.2f}", f"{b.mean():.2f}"], (track, suite, i)
+            assert [_signed(x) for x in m.groups()[2:]] == [f"{mean:+.2f}", f"{lo:+.2f}", f"{hi:+.2f}"], \
+                (track, suite, i)
+        m = STEPS.match(steps_cell)
+        assert m, (track, suite, steps_cell)
+        med = float(np.median([r[2] for r in ours])); lmed = float(np.median([r[2] for r in lbe]))
+        assert [x.replace(" ", "") for x in m.groups()] == [f"{med:.0f}", f"{lmed:.0f}"], (track, suite)
+        m = FIFTH.match(fifth_cell)
+        assert m, (track, suite, fifth_cell)
+        assert m.group(1) == ("yes" if med <= lmed / 5 else "no"), (track, suite)
+        assert int(m.group(2)) == round(lmed / med), (track, suite)
