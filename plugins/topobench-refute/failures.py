@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import sys
+from importlib.metadata import version as _version
 from pathlib import Path
 
 import topobench
@@ -38,6 +39,7 @@ from topobench.protocols import HALT
 from topobench_refute import Refute, RefuteOptions
 
 HERE = Path(__file__).parent
+REFUTE_VERSION = _version("topobench-refute")
 
 
 class Traced:
@@ -147,6 +149,12 @@ if __name__ == "__main__":
                 and (track is None or rec["track"] == track) and (worlds is None or rec["world"] in worlds)
                 and (suite is None or rec["suite"] == suite)
                 and (version is None or rec.get("plugin_version") == version)):
+            if rec["strategy"] == "refute" and rec.get("plugin_version") != REFUTE_VERSION:
+                # another version's walk: the installed strategy would not reproduce it
+                print(json.dumps({"track": rec["track"], "suite": rec["suite"], "world": rec["world"],
+                                  "status": rec["result"]["status"], "steps": rec["result"]["steps"], "replayed": False,
+                                  "reason": f"recorded with refute {rec.get('plugin_version')}, installed {REFUTE_VERSION}"}))
+                continue
             if rec["result"]["status"] == "timeout":  # replaying it would take as long again
                 print(json.dumps({"track": rec["track"], "suite": rec["suite"], "world": rec["world"],
                                   "status": "timeout", "steps": rec["result"]["steps"], "replayed": False}))

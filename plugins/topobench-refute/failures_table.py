@@ -25,7 +25,8 @@ def row(d: dict) -> str:
         return head + (f" kept (rank {d['final_rank']} of {d['final_held']} at the end) | {opening} | - | - | - | - | - |")
     ranks = ", ".join(f"{r} ({h})" for r, h in d["ranks_before"])
     opening = d.get("opening_moves_before_drop", "-")
-    when = "-" if "drop_in_opening" not in d else ("in" if d["drop_in_opening"] else "after")
+    when = "-" if "drop_in_opening" not in d else ("in" if d["drop_in_opening"] else
+                                                   "after" if d["opening_moves_before_drop"] else "no opening")
     explored = "yes" if d["dropped_by_exploring"] else "no"
     return head + (f" {d['drop_step']} | {opening} ({when}) | {d['held_at_drop']} | {d['smaller_at_drop']} | "
                    f"{ranks} | {explored} | {d['explored_before']} |")

@@ -9,7 +9,8 @@ refute's opening is LBE's rule with the same seeded generator, so the two walks 
 the end of the opening; this prints per world whether they did (same truth rank and held
 count at every opening step), refute's drop step, the truth's rank when the opening ended,
 how many steps explored (left by a pending gateway of the truth) in the opening and from
-its end to the drop, and the same counts for LBE's walk over the same steps.
+its end to the drop, and the same counts for LBE's walk over the same steps and up to
+step 200 (the rank series of a --trace-steps 200 replay ends there).
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ def main(refute_path: Path, lbe_paths: list[Path]) -> None:
             lbe[d["world"]] = d
     print("| world | LBE solved | same walk as LBE in the opening | refute: truth dropped at step | "
           "truth's rank (held) at the opening's end | steps that explored: opening, end to drop | "
-          "LBE: truth dropped at step | LBE over the same steps after the opening: explored, worst rank (held) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "LBE: truth dropped at step | LBE over the same steps after the opening: explored, worst rank (held) | "
+          "LBE from the opening's end to step 200: explored, worst rank (held) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for d in sorted(ours, key=lambda d: d["world"]):
         w = d["world"]
         o = d["opening_series"]
@@ -51,10 +53,13 @@ def main(refute_path: Path, lbe_paths: list[Path]) -> None:
             br = b["rank_series"][k:D + 1]; bh = b["held_series"][k:D + 1]
             worst = max(range(len(br)), key=lambda i: (br[i] is None, br[i] or 0))
             bafter = f"{sum(b['explores_series'][k:D])}, {br[worst]} ({bh[worst]})"
+            br = b["rank_series"][k:200]; bh = b["held_series"][k:200]
+            worst = max(range(len(br)), key=lambda i: (br[i] is None, br[i] or 0))
+            b200 = f"{sum(b['explores_series'][k:200])}, {br[worst]} ({bh[worst]})"
         else:
-            bafter = "-"
+            bafter = b200 = "-"
         print(f"| {w} | {'yes' if b['recorded_solved'] else 'no'} | {'yes' if same else 'no'} (first {n} steps) | "
-              f"{D} | {at_end} | {ex} | {bdrop} | {bafter} |")
+              f"{D} | {at_end} | {ex} | {bdrop} | {bafter} | {b200} |")
 
 
 if __name__ == "__main__":

@@ -84,6 +84,7 @@ def _goal_rows() -> list[list[str]]:
     body = section.split("\n## ", 1)[0]
     rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in body.splitlines()
             if line.startswith(("| coverage", "| halting"))]
+    rows = [r for r in rows if len(r) == 6]  # the goal table, not compare.py's whole table below it
     assert len(rows) == 4
     return rows
 
