@@ -10,7 +10,8 @@ the end of the opening; this prints per world whether they did (same truth rank 
 count at every opening step), refute's drop step, the truth's rank when the opening ended,
 how many steps explored (left by a pending gateway of the truth) in the opening and from
 its end to the drop, and the same counts for LBE's walk over the same steps and up to
-step 200 (the rank series of a --trace-steps 200 replay ends there).
+step 200 (the rank series of a --trace-steps 200 replay ends there), and which rule of
+refute chose its exploring steps after the opening (failures.py's branch series).
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ def main(refute_path: Path, lbe_paths: list[Path]) -> None:
     print("| world | LBE solved | same walk as LBE in the opening | refute: truth dropped at step | "
           "truth's rank (held) at the opening's end | steps that explored: opening, end to drop | "
           "LBE: truth dropped at step | LBE over the same steps after the opening: explored, worst rank (held) | "
-          "LBE from the opening's end to step 200: explored, worst rank (held) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "LBE from the opening's end to step 200: explored, worst rank (held) | "
+          "refute's exploring steps after the opening, by rule |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for d in sorted(ours, key=lambda d: d["world"]):
         w = d["world"]
         o = d["opening_series"]
@@ -56,10 +58,17 @@ def main(refute_path: Path, lbe_paths: list[Path]) -> None:
             br = b["rank_series"][k:200]; bh = b["held_series"][k:200]
             worst = max(range(len(br)), key=lambda i: (br[i] is None, br[i] or 0))
             b200 = f"{sum(b['explores_series'][k:200])}, {br[worst]} ({bh[worst]})"
+            br_ = d.get("branch_series")
+            rules: dict[str, int] = {}
+            if br_ is not None:
+                for i in range(k, D):
+                    if e[i]:
+                        rules[br_[i]] = rules.get(br_[i], 0) + 1
+            by_rule = ", ".join(f"{r} {c}" for r, c in sorted(rules.items())) if br_ is not None else "-"
         else:
-            bafter = b200 = "-"
+            bafter = b200 = by_rule = "-"
         print(f"| {w} | {'yes' if b['recorded_solved'] else 'no'} | {'yes' if same else 'no'} (first {n} steps) | "
-              f"{D} | {at_end} | {ex} | {bdrop} | {bafter} | {b200} |")
+              f"{D} | {at_end} | {ex} | {bdrop} | {bafter} | {b200} | {by_rule} |")
 
 
 if __name__ == "__main__":
