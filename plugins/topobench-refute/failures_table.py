@@ -25,15 +25,15 @@ def row(d: dict) -> str:
         return head + (f" kept (rank {d['final_rank']} of {d['final_held']} at the end) | {opening} | - | - | - | - | - |")
     ranks = ", ".join(f"{r} ({h})" for r, h in d["ranks_before"])
     opening = d.get("opening_moves_before_drop", "-")
-    when = "-" if "drop_in_opening" not in d else ("in" if d["drop_in_opening"] else
-                                                   "after" if d["opening_moves_before_drop"] else "no opening")
+    when = "-" if "drop_in_opening" not in d else ("yes" if d["drop_in_opening"] else
+                                                   "no" if d["opening_moves_before_drop"] else "no opening")
     explored = "yes" if d["dropped_by_exploring"] else "no"
     return head + (f" {d['drop_step']} | {opening} ({when}) | {d['held_at_drop']} | {d['smaller_at_drop']} | "
                    f"{ranks} | {explored} | {d['explored_before']} |")
 
 
 HEADER = ("| track | suite | world | status, steps | replay = record | truth dropped at step | "
-          "opening moves before (drop in/after opening) | held | held with fewer vertices | "
+          "opening moves before (was the dropping move one) | held | held with fewer vertices | "
           "truth's rank over the 6 steps before (held) | dropping step explored | steps that explored before |\n"
           "|---|---|---|---|---|---|---|---|---|---|---|---|")
 
@@ -48,7 +48,8 @@ def summary(ds: list[dict]) -> str:
     none = [d for d in dropped if d.get("opening_moves_before_drop", None) == 0]
     steps = sorted(d["drop_step"] for d in dropped)
     return (f"replayed {len(rep)} of {len(ds)}, reproduced {same}; truth dropped in {len(dropped)} "
-            f"(during the opening {len(inside)}, after opening moves {len(after)}, with no opening move {len(none)}), "
+            f"(by an opening move {len(inside)}, by another move after opening moves {len(after)}, "
+            f"with no opening move {len(none)}), "
             f"kept {len(rep) - len(dropped)}; drop steps {steps}; "
             f"dropped by an exploring step {sum(bool(d['dropped_by_exploring']) for d in dropped)}; "
             f"held at drop {sorted(d['held_at_drop'] for d in dropped)}")
