@@ -17,7 +17,7 @@ opening (``opening_moves_before_drop``), whether the drop came during the openin
 the mean degree observed by then (the ``dense`` gate).  ``--series`` adds, at every step,
 the truth's rank (null once dropped), the held count, whether the step explored (left by a
 pending gateway of the truth) and, for refute, whether it was an opening move and which
-rule of ``Refute.act`` chose it (:func:`refute_branch`, checked against the real move).  Any
+rule of ``Refute.decide`` chose it (the strategy's own ``rule``).  Any
 strategy of the registry can be replayed (``--entry lbe``).  ``--worlds`` keeps only
 those worlds; ``--all`` replays solved trials too (to compare a walk that kept the truth);
 ``--trace-steps K`` ranks the truth only over the first K steps (the rest of the replay
@@ -37,68 +37,9 @@ from topobench.harness.lineage import TrueLineage, lineage_rank
 from topobench.plugins import load_registry
 from topobench.protocols import HALT
 
-import copy
-
-import topobench_refute as tr
 from topobench_refute import Refute, RefuteOptions
 
 HERE = Path(__file__).parent
-
-
-def refute_branch(s: Refute, observation, belief) -> tuple[object, str]:
-    """Which rule of ``Refute.act`` picks this step's move: a copy of its body with labels.
-
-    Run on a copy of the strategy (it changes the state as ``act`` does); the caller checks
-    that its move is the real one.  Labels: opening, lbe (no belief), halt, patience,
-    explore_below, refute (a known-edge or join-test plan with gain > 0), crowded_lbe,
-    gateway (the top model's nearest pending gateway), lbe_fallback.
-    """
-    d = observation.degree
-    o = s.options
-    s._degrees[d] = s._degrees.get(d, 0) + 1
-    s._step += 1
-    dense = o.dense <= 0 or s._mean_degree() >= o.dense
-    if s._opening and dense:
-        if s._step <= o.opening:
-            return s._lbe(d), "opening"
-        if (o.opening_held > 0 and s._step <= o.opening_max and belief is not None
-                and len(belief) >= o.opening_held * (o.n or 100)):
-            return s._lbe(d), "opening"
-        s._opening = False
-    hyps = belief.top(o.top_k) if belief is not None and len(belief) else ()
-    if not hyps:
-        return s._lbe(d), "lbe"
-    top = hyps[0]
-    s._stable = s._stable + 1 if top.edges == s._top_edges else 0
-    s._top_edges = top.edges
-    models = [tr.Model(h) for h in hyps]
-    weights = tr.model_weights(len(models), o.weight)
-    if o.halt and top.closed and s._stable >= o.halt_after:
-        if tr.best_plan(models, weights, o.depth)[0] <= 0.0:
-            return HALT, "halt"
-    prior = s._prior()
-    gateway = tr.path_to_gateway(models[0])
-    if gateway is not None and s._since_explore >= o.patience:
-        if tr.outcomes(models[0], 1).get((gateway,), (tr.UNKNOWN,))[-1] == tr.UNKNOWN:
-            s._since_explore = 0
-        return gateway, "patience"
-    s._since_explore += 1
-    if gateway is not None and o.explore_below > 0:
-        preds = [tr.outcomes(m, 1).get((gateway,)) for m in models]
-        growth = [m.growth(prior) for m in models]
-        change = -tr.score_sequence(preds, [1.0] * len(models), prior, 1.0, growth)
-        if len(belief) + change <= o.explore_below * o.n:
-            return gateway, "explore_below"
-    room = None if o.n == 0 else float(o.n - len(belief))
-    crowd = dense and o.crowded > 0 and len(belief) >= o.crowded * (o.n or 100)
-    gain, plan = tr.best_plan(models, weights, o.depth, None if crowd else prior, o.branch_cost, room)
-    if gain > 0.0:
-        return plan[0], "refute_crowded" if crowd else "refute"
-    if crowd:
-        return s._lbe(d), "crowded_lbe"
-    if gateway is not None:
-        return gateway, "gateway"
-    return s._lbe(d), "lbe_fallback"
 
 
 REFUTE_VERSION = _version("topobench-refute")
@@ -114,7 +55,7 @@ class Traced:
         self.trace_steps = trace_steps
         self.opening: list[bool] = []  # refute only: was this step an LBE move of the opening
         self.degree: list[float] = []  # refute only: mean degree observed up to this step
-        self.branch: list[str] = []  # refute only: the rule that chose the move (refute_branch)
+        self.branch: list[str] = []  # refute only: the rule that chose the move (Refute.rule)
 
     def reset(self, seed: int) -> None:
         self.s.reset(seed)
@@ -132,12 +73,9 @@ class Traced:
             rank = lineage_rank(truth, hyps)
             smaller = sum(1 for h in hyps if h["vertices"] < truth["vertices"])
             self.dropped = rank is None and bool(self.rows)
-        if isinstance(self.s, Refute):
-            label_move, label = refute_branch(copy.deepcopy(self.s), obs, belief)
         a = self.s.act(obs, belief)
         if isinstance(self.s, Refute):
-            assert label_move == a, ("refute_branch disagrees with Refute.act", label_move, a)
-            self.branch.append(label)
+            self.branch.append(self.s.rule)  # the rule of Refute.decide that chose the move
             o = self.s.options
             md = self.s._mean_degree()
             dense = o.dense <= 0 or md >= o.dense

@@ -319,6 +319,7 @@ class Refute:
         self._since_explore = 0
         self._step = 0
         self._opening = True
+        self.rule = ""  #: the rule that chose the last move (see :meth:`decide`)
 
     def _prior(self) -> dict[int, float] | None:
         if not self.options.test_joins or not self._degrees:
@@ -336,6 +337,14 @@ class Refute:
         return 1 if d == 2 else 0
 
     def act(self, observation: Observation, belief: Any) -> Any:
+        action, self.rule = self.decide(observation, belief)
+        return action
+
+    def decide(self, observation: Observation, belief: Any) -> tuple[Any, str]:
+        """``act``'s move and the rule that chose it (kept in :attr:`rule`, read by the
+        failure replays): opening, lbe (no belief), halt, patience, explore_below, refute
+        (a known-edge or join-test plan with gain > 0), refute_crowded, crowded_lbe, gateway
+        (the top model's nearest pending gateway), lbe_fallback."""
         d = observation.degree
         o = self.options
         self._degrees[d] = self._degrees.get(d, 0) + 1
@@ -343,14 +352,14 @@ class Refute:
         dense = o.dense <= 0 or self._mean_degree() >= o.dense
         if self._opening and dense:
             if self._step <= o.opening:
-                return self._lbe(d)
+                return self._lbe(d), "opening"
             if (o.opening_held > 0 and self._step <= o.opening_max and belief is not None
                     and len(belief) >= o.opening_held * (o.n or 100)):
-                return self._lbe(d)
+                return self._lbe(d), "opening"
             self._opening = False
         hyps = belief.top(o.top_k) if belief is not None and len(belief) else ()
         if not hyps:
-            return self._lbe(d)
+            return self._lbe(d), "lbe"
         top = hyps[0]
         self._stable = self._stable + 1 if top.edges == self._top_edges else 0
         self._top_edges = top.edges
@@ -360,14 +369,14 @@ class Refute:
             # done when no held model's known edges disagree with another's within depth moves
             # (joins still to test are not counted here: wrong, larger models keep arriving)
             if best_plan(models, weights, o.depth)[0] <= 0.0:
-                return HALT
+                return HALT, "halt"
         prior = self._prior()
         gateway = path_to_gateway(models[0])
         if gateway is not None and self._since_explore >= o.patience:
             # refuting has had its turn: make progress along the top model
             if outcomes(models[0], 1).get((gateway,), (UNKNOWN,))[-1] == UNKNOWN:
                 self._since_explore = 0
-            return gateway
+            return gateway, "patience"
         self._since_explore += 1
         if gateway is not None and o.explore_below > 0:
             # explore while the next level is expected to stay under explore_below * N
@@ -375,18 +384,18 @@ class Refute:
             growth = [m.growth(prior) for m in models]
             change = -score_sequence(preds, [1.0] * len(models), prior, 1.0, growth)
             if len(belief) + change <= o.explore_below * o.n:
-                return gateway
+                return gateway, "explore_below"
         room = None if o.n == 0 else float(o.n - len(belief))
         crowd = dense and o.crowded > 0 and len(belief) >= o.crowded * (o.n or 100)
         gain, plan = best_plan(models, weights, o.depth, None if crowd else prior,
                                o.branch_cost, room)
         if gain > 0.0:
-            return plan[0]
+            return plan[0], "refute_crowded" if crowd else "refute"
         if crowd:
-            return self._lbe(d)
+            return self._lbe(d), "crowded_lbe"
         if gateway is not None:
-            return gateway
-        return self._lbe(d)
+            return gateway, "gateway"
+        return self._lbe(d), "lbe_fallback"
 
 
 @hookimpl
