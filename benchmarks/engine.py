@@ -21,7 +21,7 @@ Prints:
    coverage) at N = 100 and 1000: baseline / new (goal >= 3x);
 6. with ``--reference``: the reference engine on 1.'s log, for the ratio to it.
 
-Run: ``python benchmarks/engine.py [--reference] [--big-n 100000]``.
+Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
 Measured on the 2 shared cores of the development machine, 2026-12-17, under
 heavy load from other work (load average 7 for the first run, 10-18 for the
@@ -124,48 +124,55 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--reference", action="store_true", help="also time the reference engine on the N=1000 log")
     ap.add_argument("--big-n", type=int, default=100_000)
+    ap.add_argument("--only", default="1,2,3,4,5", help="the figures to print, e.g. 1,4 (saves time while tuning)")
     args = ap.parse_args()
+    only = {int(k) for k in args.only.split(",")}
     Old = _baseline()
     log = walk("paper-50-1.2:3", 3)
     n_steps = len(log.actions)
-    ratio_line(f"1. paper-50-1.2:3, {n_steps} steps, N=1000", Old, FastEngine, Policy(n=1000), log, "goal >= 8x")
+    if 1 in only:
+        ratio_line(f"1. paper-50-1.2:3, {n_steps} steps, N=1000", Old, FastEngine, Policy(n=1000), log, "goal >= 8x")
 
-    t, eng, peak, per = replay_with(FastEngine, Policy(n=args.big_n), log)
-    print(f"2. N={args.big_n} on that log: {t:.1f} s CPU, store peak {peak / 2**20:.0f} MB, {len(eng)} held at the "
-          "end (goal <= 15 s, <= 150 MB)")
+    if 2 in only:
+        t, eng, peak, per = replay_with(FastEngine, Policy(n=args.big_n), log)
+        print(f"2. N={args.big_n} on that log: {t:.1f} s CPU, store peak {peak / 2**20:.0f} MB, {len(eng)} held at the "
+              "end (goal <= 15 s, <= 150 MB)")
 
-    for n in (1000, 10_000):
-        _, _, peak, per = replay_with(FastEngine, Policy(n=n), log)
-        _, _, opeak, oper = replay_with(Old, Policy(n=n), log)
-        print(f"3. N={n}: {per:.0f} bytes per held hypothesis at the store's peak ({peak / 2**20:.1f} MB); "
-              f"baseline {oper:.0f} bytes ({opeak / 2**20:.1f} MB) (goal <= 1200)")
+    if 3 in only:
+        for n in (1000, 10_000):
+            _, _, peak, per = replay_with(FastEngine, Policy(n=n), log)
+            _, _, opeak, oper = replay_with(Old, Policy(n=n), log)
+            print(f"3. N={n}: {per:.0f} bytes per held hypothesis at the store's peak ({peak / 2**20:.1f} MB); "
+                  f"baseline {oper:.0f} bytes ({opeak / 2**20:.1f} MB) (goal <= 1200)")
 
-    ring = ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)
-    floors = []
-    for cls in (Old, FastEngine):
-        replay_with(cls, Policy(n=1), ring)
-        t = min(replay_with(cls, Policy(n=1), ring)[0] for _ in range(3))
-        floors.append(1e6 * t / 5000)
-    print(f"4. per-step floor (N=1, one row): baseline {floors[0]:.1f} us, new {floors[1]:.1f} us (goal <= 3 us)")
+    if 4 in only:
+        ring = ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)
+        floors = []
+        for cls in (Old, FastEngine):
+            replay_with(cls, Policy(n=1), ring)
+            t = min(replay_with(cls, Policy(n=1), ring)[0] for _ in range(3))
+            floors.append(1e6 * t / 5000)
+        print(f"4. per-step floor (N=1, one row): baseline {floors[0]:.1f} us, new {floors[1]:.1f} us (goal <= 3 us)")
 
-    for n in (100, 1000):
-        covered = 0
-        t_old = t_new = 0.0
-        for i in range(8):
-            flog = walk(f"paper-30-1.6:{i}", i, {"sigma": 16.0, "m": 4})
-            pol = Policy(n=n, use_features=True, omega=2.0)
-            if i == 0:
-                replay_with(Old, Policy(n=4, use_features=True), flog)
-                replay_with(FastEngine, Policy(n=4, use_features=True), flog)
-            to, eo, _, _ = replay_with(Old, pol, flog)
-            tn, en, _, _ = replay_with(FastEngine, pol, flog)
-            assert eo.export() == en.export(), "features: the engines disagree"
-            if len(en):
-                covered += 1
-                t_old += to
-                t_new += tn
-        print(f"5. features on, paper-30-1.6, N={n}, {covered}/8 runs surviving to edge coverage: baseline "
-              f"{t_old:.2f} s, new {t_new:.2f} s CPU: {t_old / t_new:.1f}x (goal >= 3x)")
+    if 5 in only:
+        for n in (100, 1000):
+            covered = 0
+            t_old = t_new = 0.0
+            for i in range(8):
+                flog = walk(f"paper-30-1.6:{i}", i, {"sigma": 16.0, "m": 4})
+                pol = Policy(n=n, use_features=True, omega=2.0)
+                if i == 0:
+                    replay_with(Old, Policy(n=4, use_features=True), flog)
+                    replay_with(FastEngine, Policy(n=4, use_features=True), flog)
+                to, eo, _, _ = replay_with(Old, pol, flog)
+                tn, en, _, _ = replay_with(FastEngine, pol, flog)
+                assert eo.export() == en.export(), "features: the engines disagree"
+                if len(en):
+                    covered += 1
+                    t_old += to
+                    t_new += tn
+            print(f"5. features on, paper-30-1.6, N={n}, {covered}/8 runs surviving to edge coverage: baseline "
+                  f"{t_old:.2f} s, new {t_new:.2f} s CPU: {t_old / t_new:.1f}x (goal >= 3x)")
 
     if args.reference:
         ratio_line("6. reference vs new, the N=1000 log", ReferenceEngine, FastEngine, Policy(n=1000), log,
