@@ -143,23 +143,16 @@ def _references(eng: FastEngine) -> np.ndarray:
 
 def _check_chunks(eng: FastEngine) -> None:
     """Every chunk's count equals the rows naming it, the free stack holds
-    exactly the unnamed chunks, and each chunk's pending mask matches its records."""
-    from topobench.mapping.fast import CHUNK, IP_NFREE, PENDING
+    exactly the unnamed chunks, and each held row's pending mask matches its
+    records (chunks carry no mask of their own any more)."""
+    from topobench.mapping.fast import IP_NFREE
 
     st = eng.store
     refs = _references(eng)
     assert (st.cm[0] == refs).all()
     nfree = int(eng._ip[IP_NFREE])
     assert sorted(st.cm[1, :nfree].tolist()) == np.flatnonzero(refs == 0).tolist()
-    rs = st.dcap + 1
-    for c in np.flatnonzero(refs):
-        rows = [r for r in eng.slot if c in st.ctab[r, : (int(st.hdr[r, 0]) + CHUNK - 1) // CHUNK]]
-        r = rows[0]
-        k = int(np.flatnonzero(st.ctab[r] == c)[0])
-        for j in range(min(CHUNK, int(st.hdr[r, 0]) - CHUNK * k)):
-            rec = st.pool[c, j * rs: (j + 1) * rs]
-            has_pending = bool((rec[1: 1 + rec[0]] == PENDING).any())
-            assert bool((int(st.pool[c, -1]) >> j) & 1) == has_pending
+    _check_row_masks(eng)
 
 
 def test_a_copied_child_shares_its_parents_chunks_until_it_writes():

@@ -11,12 +11,12 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
   rows (copy on write): ``ctab[h, k]`` names the chunk that holds vertices
   ``8k .. 8k+7`` of row ``h``; a record is the vertex's degree, then for each
   port the one joined to it encoded ``w * STRIDE + s``, ``PENDING`` (-1) for a
-  pending gateway, ``ABSENT`` (-2) past the degree; after the eight records,
-  a mask of those with a pending port.  ``pmask[h]`` holds the same bits for
-  row ``h``'s whole model (:data:`PBITS` vertices a word, in the row: a copy
-  takes its parent's), and finding join targets reads it, so it skips the
-  (most) vertices that have none without touching their chunks, which at
-  N = 100 000 were a cache miss each.  A copied child shares all
+  pending gateway, ``ABSENT`` (-2) past the degree.  ``pmask[h]`` marks the
+  vertices of row ``h`` with a pending port (:data:`PBITS` vertices a word, in
+  the row: a copy takes its parent's), and finding join targets reads it, so it
+  skips the (most) vertices that have none without touching their chunks, which
+  at N = 100 000 were a cache miss each (the chunks no longer carry a mask of
+  their own: nothing read it).  A copied child shares all
   its parent's chunks and pays only for the one or two it changes, so the
   bytes held per hypothesis follow what the hypotheses do not share, not
   their size (at N = 1000 on a 50-node world, models of 200 vertices at the
@@ -107,16 +107,13 @@ def _is_neighbour(pool, ctab, h, v, dv, w, rs):
 
 @njit(cache=True, inline="always")
 def _mark(pool, pmask, h, c, v, rs):
-    """Set or clear vertex ``v``'s bit in its chunk ``c``'s pending mask (its last
-    entry) and in row ``h``'s own (``pmask[h]``)."""
+    """Set or clear vertex ``v``'s bit in row ``h``'s pending mask (``pmask[h]``);
+    ``c`` is the chunk that holds ``v``."""
     o = (v & 7) * rs
-    bit = 1 << (v & 7)
     pending = False
     for q in range(pool[c, o]):
         if pool[c, o + 1 + q] == PENDING:
             pending = True
-    m = pool[c, CHUNK * rs]
-    pool[c, CHUNK * rs] = (m | bit) if pending else (m & ~bit)
     rbit = 1 << (v % PBITS)
     m = pmask[h, v // PBITS]
     pmask[h, v // PBITS] = (m | rbit) if pending else (m & ~rbit)
@@ -692,8 +689,6 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                     ctab[h, x >> 3] = cx
                 else:
                     cx = _own(pool, ctab, cm, ip, h, x >> 3)
-                if (x & 7) == 0:
-                    pool[cx, CHUNK * rs] = 0  # the fresh chunk's other seven records are stale
                 ox = (x & 7) * rs
                 pool[cx, ox] = d
                 pool[cx, ox + 1] = v * STRIDE + p
@@ -847,7 +842,7 @@ class Store:
         self.hdr = np.zeros((rows, H_TPD + dcap + 1), np.int32)
         self.ctab = np.zeros((rows, vcap // CHUNK), np.int32)
         self.pmask = np.zeros((rows, _words(vcap)), np.uint32)
-        self.pool = np.full((chunks, CHUNK * (dcap + 1) + 1), ABSENT, pdt)  # eight records, then the mask
+        self.pool = np.full((chunks, CHUNK * (dcap + 1)), ABSENT, pdt)  # eight vertex records
         self.cm = np.zeros((2, chunks), np.int32)
         self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
         self.slots = np.zeros((2, rows), np.int64)
@@ -913,7 +908,6 @@ class Store:
             recs = np.full((len(live), CHUNK, dcap + 1), ABSENT, new.pool.dtype)
             recs[:, :, : od + 1] = self.pool[live, : CHUNK * (od + 1)].reshape(len(live), CHUNK, od + 1)
             new.pool[: len(live), : CHUNK * (dcap + 1)] = recs.reshape(len(live), CHUNK * (dcap + 1))
-            new.pool[: len(live), -1] = self.pool[live, -1]
             new.cm[0, : len(live)] = self.cm[0, live]
             free = np.flatnonzero(new.cm[0] == 0)[::-1]
         else:  # growth in place: every row and chunk where it was, the new chunks free
@@ -977,7 +971,6 @@ class FastEngine:
         rec[0] = degree
         rec[1 : degree + 1] = PENDING
         st.pool[0, : st.dcap + 1] = rec
-        st.pool[0, -1] = 1  # the root's ports are all pending
         st.pmask[0, 0] = 1
         st.cm[0, 0] = 1
         st.hdr[0, H_NV], st.hdr[0, H_NP], st.hdr[0, H_TPD + degree] = 1, degree, degree
