@@ -45,9 +45,12 @@ engine's exactly.
 One compiled call does a whole step (:func:`_step`), and one call replays a
 whole log (:func:`_replay`): both return to Python only when the store needs
 room (more rows or chunks, a wider or higher-degree layout), which Python
-allocates before calling again.  The call takes few arguments — the state
-and the policy travel as two small arrays, ``ip`` and ``fp`` — since numba's
-argument checks cost ~60 ns per array.
+allocates before calling again.  The call takes few arguments — the store
+is three buffers (int64: the state ``ip`` and ``slots``; int32; float64) besides
+``pool`` and ``pmask``, the blocks two (with the policy's real settings
+``fp``), each array of the kernels a view of one by a layout kept in ``ip``
+(:func:`_store_shapes`, :func:`_block_shapes`) — since numba's argument
+checks cost ~85 ns per array: 19 arrays were 1.6 us of a 3.5 us step at N = 1.
 """
 
 from __future__ import annotations
@@ -72,9 +75,12 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
 
 # ``ip``: the engine's integer state and the policy's integer settings, read and written by the kernels
 (IP_R, IP_D, IP_MULTI, IP_FEAT, IP_KEEP, IP_N, IP_DSTHELD, IP_CAP, IP_NORM, IP_H, IP_CUR, IP_NFREE,
- IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED) = range(22)
-IP_SIZE = 22
+ IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED,
+ # the layout of the store's and the blocks' buffers (see :func:`_store_shapes`, :func:`_block_shapes`)
+ IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH) = range(30)
+IP_SIZE = 30
 FP_W1, FP_W2, FP_OMEGA, FP_GAMMA, FP_C = range(5)  #: ``fp``: the policy's real settings
+FP_SIZE = 5
 # what a kernel call returns
 DONE, ROOM, OVER_CAP, WIDEN, COMPACT = 0, 1, 2, 3, 4
 
@@ -277,9 +283,11 @@ def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x):
 
 
 @njit(cache=True)
-def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp):
+def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, wk, f, ip, fp):
     """Pass 1: score every candidate of every parent as blocks; returns the block count.
-    Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank."""
+    Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank.
+    Theta's working space is carved from ``wk`` (seven allocations a step
+    were ~0.3 us, a tenth of a step at N = 1)."""
     b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
     b_theta, b_weight, b_lam = bf[0], bf[1], bf[2]
     H = ip[IP_H]
@@ -289,10 +297,16 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
     pruned = 0
     rs = pool.shape[1] // CHUNK
     vmax = ctab.shape[1] * CHUNK
-    newlam = np.empty(1 if use_feat else 0)  # (no allocation worth the name without features)
-    newpair = np.empty(vmax + 1 if use_feat else 0)
     m = f.shape[0] if use_feat else 0
-    sw, su, Sw, Su, cov = np.empty(m), np.empty(m), np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
+    np_ = vmax + 1 if use_feat else 0
+    newlam = wk[0:1]
+    newpair = wk[1 : 1 + np_]
+    o = 1 + np_
+    sw, su = wk[o : o + m], wk[o + m : o + 2 * m]
+    o += 2 * m
+    Sw = wk[o : o + m * m].reshape((m, m))
+    Su = wk[o + m * m : o + 2 * m * m].reshape((m, m))
+    cov = wk[o + 2 * m * m : o + 3 * m * m].reshape((m, m))
     nb = 0
     for h in range(H):
         row = slot[h]
@@ -731,8 +745,94 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     ip[IP_CUR] = 1 - cur
 
 
+@njit(cache=True, inline="always")
+def _size(shape):
+    """The number of entries of an array of ``shape``."""
+    n = 1
+    for k in shape:
+        n *= k
+    return n
+
+
 @njit(cache=True)
-def _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip, fp):
+def _store_shapes(ip):
+    """The shapes of the store's arrays, by buffer: ``slots`` (int64, after
+    ``ip`` itself); ``hdr``, ``ctab``, ``cm``, ``cnt`` (int32); ``fsum``,
+    ``fout``, ``lam``, ``plam``, ``theta`` (float64).  The one layout that the
+    kernels and :class:`Store` read views by (:func:`_store_views`)."""
+    rows, vcap, dcap, chunks, m = ip[IP_ROWS], ip[IP_VCAP], ip[IP_DCAP], ip[IP_CHUNKS], ip[IP_M]
+    fr, fv, mm = (rows, vcap, m) if m else (1, 1, 1)
+    return (((2, rows),),
+            ((rows, H_TPD + dcap + 1), (rows, vcap // CHUNK), (2, chunks), (fr, fv)),
+            ((fr, fv, mm), (fr, fv, mm, mm), (fr, 4, fv), (fr, fv, fv), (fr,)))
+
+
+@njit(cache=True, inline="always")
+def _store_views(s64, s32, sf):
+    """``ip`` (the first :data:`IP_SIZE` of ``s64``) and the store's arrays as
+    views of its three buffers.  Three buffers, not twelve arrays, because
+    each array argument of a kernel call costs ~85 ns of numba's checks, a
+    quarter of a step at N = 1."""
+    ip = s64[:IP_SIZE]
+    sh64, sh32, shf = _store_shapes(ip)
+    slots = s64[IP_SIZE : IP_SIZE + _size(sh64[0])].reshape(sh64[0])
+    o1 = _size(sh32[0])
+    o2 = o1 + _size(sh32[1])
+    o3 = o2 + _size(sh32[2])
+    hdr = s32[:o1].reshape(sh32[0])
+    ctab = s32[o1:o2].reshape(sh32[1])
+    cm = s32[o2:o3].reshape(sh32[2])
+    cnt = s32[o3 : o3 + _size(sh32[3])].reshape(sh32[3])
+    q1 = _size(shf[0])
+    q2 = q1 + _size(shf[1])
+    q3 = q2 + _size(shf[2])
+    q4 = q3 + _size(shf[3])
+    fsum = sf[:q1].reshape(shf[0])
+    fout = sf[q1:q2].reshape(shf[1])
+    lam = sf[q2:q3].reshape(shf[2])
+    plam = sf[q3:q4].reshape(shf[3])
+    theta = sf[q4 : q4 + _size(shf[4])]
+    return ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta
+
+
+@njit(cache=True)
+def _block_shapes(ip):
+    """The shapes of the blocks' arrays, by buffer: ``bi``, ``scr`` (int64);
+    ``fp``, theta's working space ``wk``, ``bf``, ``b_pair`` (float64)."""
+    size, width, scratch, m = ip[IP_BSIZE], ip[IP_BWIDTH], ip[IP_SCRATCH], ip[IP_M]
+    pr = size if m else 1
+    return (((7, size), (8, scratch)),
+            ((FP_SIZE,), (1 + width + 2 * m + 3 * m * m,), (3, size), (pr, width)))
+
+
+@njit(cache=True, inline="always")
+def _block_views(bl_i, bl_f, ip):
+    """The blocks' arrays as views of their two buffers (see :func:`_store_views`)."""
+    shi, shf = _block_shapes(ip)
+    o1 = _size(shi[0])
+    bi = bl_i[:o1].reshape(shi[0])
+    scr = bl_i[o1 : o1 + _size(shi[1])].reshape(shi[1])
+    q1 = _size(shf[0])
+    q2 = q1 + _size(shf[1])
+    q3 = q2 + _size(shf[2])
+    fp = bl_f[:q1]
+    wk = bl_f[q1:q2]
+    bf = bl_f[q2:q3].reshape(shf[2])
+    b_pair = bl_f[q3 : q3 + _size(shf[3])].reshape(shf[3])
+    return bi, scr, fp, wk, bf, b_pair
+
+
+@njit(cache=True)
+def _step(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
+    """One observation (see :func:`_step_in`) from the store's and the blocks' buffers."""
+    ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
+    bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
+    return _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk, scr, f,
+                    ip, fp)
+
+
+@njit(cache=True, inline="always")
+def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk, scr, f, ip, fp):
     """One observation (``ip[IP_R]``, ``ip[IP_D]``, features ``f``) in one call:
     score (pass 1), select (pass 2) and materialise (pass 3).  Returns
     ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
@@ -756,7 +856,7 @@ def _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, 
             held_smallest = hdr[slot[0], H_NV]
             for h in range(1, H):
                 held_smallest = min(held_smallest, hdr[slot[h], H_NV])
-        nb = _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, f, ip, fp)
+        nb = _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, wk, f, ip, fp)
         n_cand = ip[IP_PRUNED]  # joins dropped for the genus count as candidates, as theta's do
         for b in range(nb):
             n_cand += bi[4, b]
@@ -793,21 +893,22 @@ def _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, 
 
 
 @njit(cache=True)
-def _replay(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, feats, ip, fp,
-            actions, degrees, sizes, cands, pruned):
+def _replay(s64, s32, pool, pmask, sf, bl_i, bl_f, feats, actions, degrees, sizes, cands, pruned):
     """Steps ``ip[IP_STEP]`` onwards of a whole log in one call: observation
     ``t + 1`` is ``degrees[t + 1]``, ``feats[t + 1]`` after action
     ``actions[t]``.  Fills ``sizes[t + 1]``, ``cands[t + 1]`` and ``pruned[t + 1]``; returns as
     :func:`_step` does whenever Python must act (``DONE`` at the end of the log
     or when the set has died out)."""
+    ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
+    bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
     while ip[IP_STEP] < actions.shape[0]:
         t = ip[IP_STEP]
         if ip[IP_H] == 0:
             return DONE
         ip[IP_R] = actions[t]
         ip[IP_D] = degrees[t + 1]
-        status = _step(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr,
-                       feats[t + 1], ip, fp)
+        status = _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk,
+                          scr, feats[t + 1], ip, fp)
         if ip[IP_STEP] > t:
             sizes[t + 1] = ip[IP_H]
             cands[t + 1] = ip[IP_NCAND]
@@ -839,23 +940,21 @@ class Store:
     def __init__(self, rows: int, vcap: int, dcap: int, m: int, chunks: int) -> None:
         self.vcap, self.dcap, self.m = vcap, dcap, m
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
-        self.hdr = np.zeros((rows, H_TPD + dcap + 1), np.int32)
-        self.ctab = np.zeros((rows, vcap // CHUNK), np.int32)
         self.pmask = np.zeros((rows, _words(vcap)), np.uint32)
         self.pool = np.full((chunks, CHUNK * (dcap + 1)), ABSENT, pdt)  # eight vertex records
-        self.cm = np.zeros((2, chunks), np.int32)
+        ip = np.zeros(IP_SIZE, np.int64)
+        ip[IP_ROWS], ip[IP_VCAP], ip[IP_DCAP], ip[IP_CHUNKS], ip[IP_M] = rows, vcap, dcap, chunks, m
+        sh64, sh32, shf = _store_shapes(ip)
+        self.s64 = np.zeros(IP_SIZE + sum(_count(s) for s in sh64), np.int64)
+        self.s32 = np.zeros(sum(_count(s) for s in sh32), np.int32)
+        self.sf = np.zeros(sum(_count(s) for s in shf))
+        self.s64[:IP_SIZE] = ip
+        #: ``ip``: the engine's state (held count, current slots, free chunks...) and the layout
+        (self.ip, self.slots, self.hdr, self.ctab, self.cm, self.cnt, self.fsum, self.fout, self.lam, self.plam,
+         self.theta) = _store_views(self.s64, self.s32, self.sf)
+        # per vertex ``lam``: dispersion, two smallest pair dispersions, the argmin
         self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
-        self.slots = np.zeros((2, rows), np.int64)
-        fv = vcap if m else 1
-        mm = max(m, 1)
-        fr = rows if m else 1
-        self.cnt = np.zeros((fr, fv), np.int32)
-        self.fsum = np.zeros((fr, fv, mm))
-        self.fout = np.zeros((fr, fv, mm, mm))
-        self.lam = np.zeros((fr, 4, fv))  # per vertex: dispersion, two smallest pair dispersions, the argmin
-        self.plam = np.zeros((fr, fv, fv))
-        self.theta = np.ones(fr)
-        self.ip = np.zeros(IP_SIZE, np.int64)  #: the engine's state (held count, current slots, free chunks...)
+        self.theta[:] = 1.0
         self._count_bytes()
 
     @property
@@ -872,9 +971,8 @@ class Store:
         return int(self.pool.shape[0])
 
     def arrays(self) -> tuple[np.ndarray, ...]:
-        """The store's arrays in the kernels' argument order."""
-        return (self.slots, self.hdr, self.ctab, self.pmask, self.pool, self.cm, self.cnt, self.fsum, self.fout, self.lam,
-                self.plam, self.theta)
+        """The store's buffers in the kernels' argument order."""
+        return self.s64, self.s32, self.pool, self.pmask, self.sf
 
     def nbytes(self) -> int:
         return self._nbytes
@@ -932,31 +1030,49 @@ class Store:
 
 class _Blocks:
     """Pass 1's block arrays and pass 3's scratch rows, kept and grown
-    geometrically (not allocated per step), packed by type: ``i`` rows are
-    parent, kind, w, s, count, x, y; ``f`` rows theta, weight, the block's new
-    dispersion; ``pair`` its new pair dispersions (features only); ``scr`` rows
-    busy, free, taken, child block, w, s, order, take."""
+    geometrically (not allocated per step), in two buffers (see
+    :func:`_block_shapes`) whose sizes live in the engine's ``ip``: ``bi``
+    rows are parent, kind, w, s, count, x, y; ``bf`` rows theta, weight, the
+    block's new dispersion; ``b_pair`` its new pair dispersions (features
+    only); ``scr`` rows busy, free, taken, child block, w, s, order, take; the
+    policy's real settings ``fp`` and theta's working space travel with them."""
 
-    def __init__(self) -> None:
-        self.size, self.width, self.feat, self.scratch = 0, 0, False, 0
-        self.i = np.empty((7, 0), np.int64)
-        self.f = np.empty((3, 0))
-        self.pair = np.empty((1, 1))
-        self.scr = np.empty((8, 0), np.int64)
+    def __init__(self, fp: np.ndarray, m: int) -> None:
+        self.size, self.width, self.feat, self.scratch, self.m = 0, 0, False, 0, m
+        self.fp = fp
+        self.i = np.empty(0, np.int64)
+        self.f = np.empty(0)
+        self.views: tuple[np.ndarray, ...] | None = None  #: bi, scr, fp, wk, bf, b_pair
 
-    def ensure(self, size: int, width: int, feat: bool, scratch: int) -> None:
-        if size > self.size or (feat and width > self.width) or feat != self.feat:
+    def ensure(self, ip: np.ndarray, size: int, width: int, feat: bool, scratch: int) -> None:
+        """Room for ``size`` blocks of ``width`` pair dispersions and ``scratch``
+        scratch entries; the layout written to ``ip``."""
+        grow = size > self.size or (feat and width > self.width) or feat != self.feat
+        if grow:
             size = max(size, 2 * self.size, 64) if size > self.size else self.size
             width = max(width, self.width) if feat else 1  # the store's width, itself grown geometrically
             self.size, self.width, self.feat = size, width, feat
-            self.i = np.empty((7, size), np.int64)
-            self.f = np.empty((3, size))
-            self.pair = np.empty((size, width) if feat else (1, 1))
         scratch = max(scratch, self.size)
-        if scratch > self.scratch:  # kept: a step that asked for room resumes from its order and take
+        more = scratch > self.scratch
+        if more:
             self.scratch = max(scratch, self.scratch + self.scratch // 8)
-            old, self.scr = self.scr, np.empty((8, self.scratch), np.int64)
-            self.scr[:, : old.shape[1]] = old
+        ip[IP_BSIZE], ip[IP_BWIDTH], ip[IP_SCRATCH], ip[IP_M] = self.size, self.width, self.scratch, self.m
+        if grow or more:
+            old = self.views
+            shi, shf = _block_shapes(ip)
+            self.i = np.empty(sum(_count(s) for s in shi), np.int64)
+            self.f = np.empty(sum(_count(s) for s in shf))
+            self.views = bi, scr, fp, _, bf, pair = _block_views(self.i, self.f, ip)
+            fp[:] = self.fp
+            if old is not None:  # kept: a step that asked for room resumes from its order and take
+                scr[:, : old[1].shape[1]] = old[1]
+                if not grow:
+                    bi[:], bf[:], pair[:] = old[0], old[4], old[5]
+
+
+def _count(shape: tuple[int, ...]) -> int:
+    """The number of entries of an array of ``shape``."""
+    return int(np.prod(shape, dtype=np.int64))
 
 
 class FastEngine:
@@ -982,16 +1098,15 @@ class FastEngine:
             st.lam[0, :, 0] = dispersion(1, st.fsum[0, 0], st.fout[0, 0], policy.norm), np.inf, np.inf, -1
             st.theta[0] = 1.0
         self.store = st
-        self._blocks = _Blocks()
-        self._no_features = np.zeros(max(m, 1))
         p = policy
+        self._blocks = _Blocks(np.array([p.w1, p.w2, p.omega, p.gamma, p.c]), m)
+        self._no_features = np.zeros(max(m, 1))
         ip = st.ip
         ip[IP_MULTI], ip[IP_FEAT], ip[IP_KEEP], ip[IP_N] = p.multigraph, bool(m), p.keep, p.n
         ip[IP_DSTHELD], ip[IP_CAP], ip[IP_NORM], ip[IP_PLANAR] = p.dst_smallest == "held", p.cap, p.norm, p.planar
         ip[IP_H], ip[IP_NFREE], ip[IP_WIDEST] = 1, st.chunks - 1, 1
         st.cm[1, : st.chunks - 1] = np.arange(st.chunks - 1, 0, -1)  # chunk 0 is the root's
         self._ip = ip
-        self._fp = np.array([p.w1, p.w2, p.omega, p.gamma, p.c])
         self._args: tuple[np.ndarray, ...] = ()
         #: the largest the store has been (it changes size only when it is replaced)
         self.peak_nbytes = st.nbytes()
@@ -1051,16 +1166,19 @@ class FastEngine:
         use_feat = bool(st.m)
         maxb = H * ((st.vcap + 1) if use_feat else 2)
         bl = self._blocks
-        bl.ensure(maxb, st.vcap + 1, use_feat, max(maxb, st.rows))
-        self._args = (*st.arrays(), bl.i, bl.f, bl.pair, bl.scr)
-        self._step_args = (*self._args, self._no_features, self._ip, self._fp)  # a step without features
+        bl.ensure(self._ip, maxb, st.vcap + 1, use_feat, max(maxb, st.rows))
+        self._args = (*st.arrays(), bl.i, bl.f)
+        self._step_args = (*self._args, self._no_features)  # a step without features
 
     def _resize(self, rows: int, vcap: int, dcap: int, compact: bool, chunks: int | None = None) -> None:
-        ip = self._ip
+        old = self._ip
         held = self.slot.copy()
         self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
         self.peak_nbytes = max(self.peak_nbytes, self.store.nbytes())
-        self.store.ip = ip
+        ip = self._ip = self.store.ip  # the state carried over, the new store's layout kept
+        layout = ip[IP_ROWS : IP_M + 1].copy()
+        ip[:] = old
+        ip[IP_ROWS : IP_M + 1] = layout
         self.store.slots[0, : len(held)] = np.arange(len(held)) if compact else held  # compact: gathered in rank order
         ip[IP_CUR] = 0
         ip[IP_NFREE] = nfree
@@ -1096,10 +1214,10 @@ class FastEngine:
         if f is None or not self.store.m:  # the common case, without building the arguments again
             status = _step(*self._step_args)
             if status != DONE:
-                self._run(_step, self._no_features, ip, self._fp, degree=d, status=status)
+                self._run(_step, self._no_features, degree=d, status=status)
         else:
-            self._run(_step, np.asarray(f, dtype=float), ip, self._fp, degree=d)
-        return int(ip[IP_NCAND])
+            self._run(_step, np.asarray(f, dtype=float), degree=d)
+        return int(self._ip[IP_NCAND])  # (the store, and with it ip, may have been replaced)
 
     def replay(self, actions: list[int], degrees: list[int], features: np.ndarray | None
                ) -> tuple[list[int], list[int], list[int]]:
@@ -1123,7 +1241,7 @@ class FastEngine:
         pruned = np.zeros(T + 1, np.int64)
         sizes[0] = cands[0] = 1
         self._ip[IP_STEP] = 0
-        self._run(_replay, feats, self._ip, self._fp, acts, degs, sizes, cands, pruned, degree=int(degs.max()))
+        self._run(_replay, feats, acts, degs, sizes, cands, pruned, degree=int(degs.max()))
         return sizes.tolist(), cands.tolist(), pruned.tolist()
 
     def __len__(self) -> int:
@@ -1200,8 +1318,9 @@ def _exercise_kernels() -> None:
         FastEngine(pol, 2, noisy[0]).replay([1] * 4, [2] * 5, noisy)
 
 
-#: the kernels called from Python; the others are compiled as part of them
-ENTRY_KERNELS = (_step, _replay)
+#: the kernels called from Python (the layouts by :class:`Store` and :class:`_Blocks`); the others are
+#: compiled as part of them
+ENTRY_KERNELS = (_step, _replay, _store_shapes, _store_views, _block_shapes, _block_views)
 
 from .jit import ensure_compiled  # noqa: E402 - needs the kernels above
 
