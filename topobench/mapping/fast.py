@@ -171,7 +171,8 @@ def _own(pool, ctab, cm, ip, h, k):
     if cm[0, c] > 1:
         ip[IP_NFREE] -= 1
         n = cm[1, ip[IP_NFREE]]
-        pool[n, :] = pool[c, :]
+        for q in range(pool.shape[1]):  # a loop, not a slice assignment: see _copy_features
+            pool[n, q] = pool[c, q]
         cm[0, c] -= 1
         cm[0, n] = 1
         ctab[h, k] = n
@@ -191,7 +192,7 @@ def _release(ctab, cm, ip, h, x):
 
 
 @njit(cache=True)
-def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, sw, Sw, su, Su, cov):
+def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, sw, Sw, su, Su, cov, omega):
     """Theta of row ``h`` after observation ``f`` is assigned to vertex ``w``
     (``w == nv``: a new vertex), with dispersion ``norm``.  Fills ``newlam[0]`` and ``newpair[j]`` with the
     changed dispersions.  The order of additions matches the reference engine,
@@ -205,7 +206,15 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
     largest ``Lambda_j`` together: each vertex's statistics are read once).
     The minimum and maximum of a set of floats do not depend on the order they
     are taken in, so they are the same numbers as the reference engine's loops
-    over the pairs."""
+    over the pairs.
+
+    A candidate with theta over ``omega`` is pruned whatever its theta, so the
+    pass stops as soon as theta must exceed it (returning a number over
+    ``omega``, and leaving ``newpair`` part filled: a pruned candidate is never
+    written): the largest ``Lambda_j`` only grows along the pass and ``w``'s
+    smallest pair dispersion only shrinks.  Only when ``w``'s own dispersion is
+    a positive finite number, since then theta cannot come out NaN (which would
+    not count as over ``omega``)."""
     m = f.shape[0]
     full = norm != TRACE
     k = nv + 1 if w == nv else nv
@@ -228,6 +237,8 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
         return 1.0
     mw = np.inf  # w's smallest pair dispersion
     mv = -np.inf  # the largest Lambda_i over the other vertices
+    lw = newlam[0]
+    may_stop = 0.0 < lw < np.inf
     for j in range(nv):
         if j == w:
             continue
@@ -246,6 +257,8 @@ def _theta_with(cnt, fsum, fout, lam, plam, h, nv, w, f, newlam, newpair, norm, 
         val = lam[h, 0, j] / (other if other < pj else pj)
         if val > mv:
             mv = val
+        if may_stop and (mv > omega or lw / mw > omega):
+            return mv if mv > omega else lw / mw
     best = newlam[0] / mw
     return mv if mv > best else best
 
@@ -294,6 +307,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, norm = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_NORM]
     planar = ip[IP_PLANAR] != 0
+    omega = fp[FP_OMEGA]
     pruned = 0
     rs = pool.shape[1] // CHUNK
     vmax = ctab.shape[1] * CHUNK
@@ -326,7 +340,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
             if use_feat:
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
-                                          Su, cov)
+                                          Su, cov, omega)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
             else:
                 b_theta[nb] = 1.0
@@ -346,7 +360,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = w; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
-                                          Su, cov)
+                                          Su, cov, omega)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
                 nb += 1
         else:
@@ -376,12 +390,12 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
         if use_feat:
             b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
-                                      Su, cov)
+                                      Su, cov, omega)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
         else:
             b_theta[nb] = 1.0
         nb += 1
-    w1, w2, omega = fp[FP_W1], fp[FP_W2], fp[FP_OMEGA]
+    w1, w2 = fp[FP_W1], fp[FP_W2]
     for b in range(nb):
         wt = w1 / b_x[b] + w2 / (b_y[b] + 1)
         if use_feat:
@@ -565,6 +579,27 @@ def _assign_features(h, w, f, th, lam_w, pair_w, nv, new, cnt, fsum, fout, lam, 
     theta[h] = th
 
 
+@njit(cache=True, inline="always")
+def _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta):
+    """Row ``src``'s statistics of its ``x`` vertices into row ``dst``, as loops:
+    numba's slice assignments walk a generic index nest (and check the
+    operands for overlap), which made the ``x * x`` pair dispersions a fifth of
+    a step with features; a plain inner loop is vectorised."""
+    m = fsum.shape[2]
+    for i in range(x):
+        cnt[dst, i] = cnt[src, i]
+        for a in range(m):
+            fsum[dst, i, a] = fsum[src, i, a]
+            for b in range(m):
+                fout[dst, i, a, b] = fout[src, i, a, b]
+        for j in range(x):
+            plam[dst, i, j] = plam[src, i, j]
+    for k in range(4):
+        for i in range(x):
+            lam[dst, k, i] = lam[src, k, i]
+    theta[dst] = theta[src]
+
+
 @njit(cache=True)
 def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip):
     """Pass 3: write the kept candidates, in rank order, into ``slots[1 - cur]``
@@ -661,7 +696,8 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                     dst = free[nfree]
                     copies += 1
                     x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
-                    hdr[dst, :] = hdr[src, :]
+                    for q in range(hdr.shape[1]):
+                        hdr[dst, q] = hdr[src, q]
                     for q in range((x + CHUNK - 1) >> 3):
                         c = ctab[src, q]
                         ctab[dst, q] = c
@@ -669,12 +705,7 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                     for q in range((x + PBITS - 1) // PBITS):
                         pmask[dst, q] = pmask[src, q]
                     if use_feat:
-                        cnt[dst, :x] = cnt[src, :x]
-                        fsum[dst, :x] = fsum[src, :x]
-                        fout[dst, :x] = fout[src, :x]
-                        lam[dst, :, :x] = lam[src, :, :x]
-                        plam[dst, :x, :x] = plam[src, :x, :x]
-                        theta[dst] = theta[src]
+                        _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta)
                 new_slot[out] = dst
                 c_b[out] = b
                 c_w[out] = w
