@@ -23,24 +23,43 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-Measured on the 2 shared cores of the development machine, 2026-12-17, under
-heavy load from other work (load average 7 for the first run, 10-18 for the
-second): absolute CPU seconds come out 1.5-2x those of a quiet machine (the
-cores' caches are shared), the ratios, measured in one run, much less so.
-Before (the 2026-12-14 tree) -> after (theta in one pass, rows' own pending
-masks):
+Measured on the 2 shared cores of the development machine, 2026-12-17,
+under load from other work: absolute CPU seconds come out 1.5-2x those of a
+quiet machine (the cores' caches are shared), the ratios, measured in one run,
+much less so — but figures 1 and 4 still moved by 10-20% between back-to-back
+runs of one tree.  Earlier that day (theta in one pass, rows' own pending
+masks; load 7-18): 1. 7.4x; 2. 129.2 s, 71 MB; 3. 867 and 1 100 bytes; 4. 4.2
+us; 5. 5.0x and 2.4x (83.63 s -> 35.45 s).
 
-1. N = 1000: 6.7x (1.850 s -> 0.278 s) -> 7.4x (2.692 s -> 0.366 s) (goal 8x;
-   6.8x on 2026-12-14 at load 2-4);
-2. N = 100 000: 75.3 s -> 129.2 s CPU at load 10-18 (44.0 s at load 2-4 on
-   2026-12-14), 67 -> 71 MB (goals 15 s, 150 MB; the issue's 0.2.0 figure 116 s,
-   308 MB);
-3. 830 -> 867 bytes per held hypothesis at the peak at N = 1000, 1 041 -> 1 100
-   at N = 10 000 (the row masks; baseline 2 822 and 3 108);
-4. floor 3.5 us -> 4.2 us, baseline 48.4 -> 61.1 us: the load, and a kernel
-   argument more (the masks, ~60 ns) (goal 3 us: not met today);
-5. features 4.9x -> 5.0x at N = 100, 2.3x (57.86 s -> 24.69 s) -> 2.4x (83.63 s -> 35.45 s)
-   at N = 1000 (goal 3x).
+Before (70d060f) -> after (issue15c: no per-chunk pending mask; the kernels
+take 8 buffers, not 19 arrays, and allocate nothing per step; theta's pass
+stops once theta must exceed omega; feature rows copied by loops), 1. and 4.
+run twice each back to back at load 2.6 (13:17-13:19), the rest from one full
+run at load 8-9 (13:06, 8.1 at its start, 3.5 at its end); 2., 3. and 5.'s
+"before" are the earlier figures above:
+
+1. N = 1000: 7.3x, 6.7x -> 7.3x, 7.6x (2.85 s -> 0.388 s; 6.4x in the full
+   run at load 8-9) (goal 8x: not met);
+2. N = 100 000: 129.2 s (load 10-18) -> 120.8 s CPU (load 8-10), 71 -> 70 MB
+   (goals 15 s: not met, 150 MB: met);
+3. 867 -> 855 bytes per held hypothesis at the peak at N = 1000, 1 100 -> 1 087
+   at N = 10 000 (goal 1 200: met; the chunks' masks were 2 bytes each);
+4. floor 5.5 us, 4.8 us (baseline 71.2, 85.1) -> 3.6 us, 5.4 us (baseline
+   57.7, 71.6); 3.6 us (baseline 73.0) in the full run (goal 3 us: not met).
+   Of a 2.5 us kernel call at N = 1 numba's argument checks were 1.6 us for
+   19 arrays (~85 ns each) and are 0.9 us for 8, but taking the 17 views
+   costs 0.26 us (a ``reshape`` is ~15 ns) and the rest of the call (one
+   follow: ~1 us of block, selection and materialisation bookkeeping) is
+   unchanged; ``step``'s Python is ~0.5 us, this benchmark's loop ~0.3 us;
+5. features 5.0x -> 5.4x at N = 100 (13.09 s -> 2.43 s), 2.4x -> 2.6x (80.83 s
+   -> 30.90 s) at N = 1000 (goal 3x: met at N = 100, not at N = 1000).
+
+What did not help enough: packing the arguments (the views eat half the
+dispatch saved; a cheaper view needs a numba intrinsic), inlining the step
+body into the entry kernels (within the noise).  Left to try: features
+without ``plam`` (a pair dispersion is recomputable bit for bit from the two
+vertices' statistics, so copies would not move x * x numbers), and, for
+N = 100 000, the join-target enumeration's scattered chunk reads.
 
 Where the time goes (cycle counters around the phases of ``_step``, before):
 at N = 1000 materialising the kept children 61% (enumerating join targets 27%,
