@@ -52,7 +52,10 @@ run at load 8-9 (13:06, 8.1 at its start, 3.5 at its end); 2., 3. and 5.'s
    follow: ~1 us of block, selection and materialisation bookkeeping) is
    unchanged; ``step``'s Python is ~0.5 us, this benchmark's loop ~0.3 us;
 5. features 5.0x -> 5.4x at N = 100 (13.09 s -> 2.43 s), 2.4x -> 2.6x (80.83 s
-   -> 30.90 s) at N = 1000 (goal 3x: met at N = 100, not at N = 1000).
+   -> 30.90 s) at N = 1000 (goal 3x: met at N = 100, not at N = 1000); with
+   pruned blocks' new dispersions no longer stored, ``--only 5`` at load 1.6-3
+   (13:21): 4.9x (10.16 s -> 2.08 s) and 2.8x (78.55 s -> 28.39 s) — still
+   short of 3x at N = 1000.
 
 What did not help enough: packing the arguments (the views eat half the
 dispatch saved; a cheaper view needs a numba intrinsic), inlining the step

@@ -287,9 +287,12 @@ def _vertex_minima(plam, lam, h, nv, i):
 
 
 @njit(cache=True, inline="always")
-def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x):
+def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x, theta, omega):
     """Remember a candidate block's new dispersions so pass 3 copies them
-    instead of recomputing them (the same numbers, bit for bit)."""
+    instead of recomputing them (the same numbers, bit for bit); not those of
+    a block ``theta > omega`` prunes (never written; a NaN theta is kept)."""
+    if theta > omega:
+        return
     b_lam[b] = newlam[0]
     for j in range(x):
         b_pair[b, j] = newpair[j]
@@ -341,7 +344,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
             if use_feat:
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
-                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
+                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
             else:
                 b_theta[nb] = 1.0
             nb += 1
@@ -361,7 +364,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
-                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
+                _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
                 nb += 1
         else:
             c = hdr[row, H_TPD + d] if H_TPD + d < hdr.shape[1] else 0
@@ -391,7 +394,7 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
         if use_feat:
             b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
                                       Su, cov, omega)
-            _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x)
+            _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
         else:
             b_theta[nb] = 1.0
         nb += 1
