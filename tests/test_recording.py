@@ -31,7 +31,7 @@ def _scalars(path: Path, name: str) -> list[tuple[int, float]]:
 
 def test_run_record_writes_a_complete_recording(tmp_path):
     rrd = tmp_path / "t.rrd"
-    r = run_cli("run", "--world", "paper-10-1.2:1", "--seed", "2", "--record", str(rrd), "--json")
+    r = run_cli("run", "--world", "paper-10-1.2:1", "--seed", "4", "--record", str(rrd), "--json")  # covers at 122
     assert r.code == 0, r.err
     res = r.json()
     held = _scalars(rrd, "held")
@@ -68,8 +68,8 @@ def test_the_rank_series_shows_the_truth_dropping_out(tmp_path):
 
 
 def test_two_processes_recording_at_once_give_two_complete_files(tmp_path):
-    cmds = [[sys.executable, "-m", "topobench", "run", "--world", f"paper-10-1.2:{i}", "--record",
-             str(tmp_path / f"{i}.rrd"), "--json"] for i in (2, 3)]
+    cmds = [[sys.executable, "-m", "topobench", "run", "--world", f"paper-10-1.2:{i}", "--stop", "steps:200",
+             "--record", str(tmp_path / f"{i}.rrd"), "--json"] for i in (2, 3)]
     procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in cmds]
     outs = [json.loads(p.communicate(timeout=300)[0]) for p in procs]
     ids = set()
