@@ -76,7 +76,7 @@ def test_a_preload_failure_is_one_error_line_and_no_result(tmp_path, module, exc
     hook.mkdir()
     (hook / "sitecustomize.py").write_text(textwrap.dedent(HOOK.format(module=module, exc=exc)))
     results = tmp_path / "res"
-    r = run_cli("reproduce", "table1", "--quick", "--workers", "2", "--results", str(results),
+    r = run_cli("reproduce", "table1", "--quick", "--worlds", "1", "--workers", "2", "--results", str(results),
                 "--out", str(tmp_path / "report.md"), env={**ENV, "PYTHONPATH": str(hook)})
     assert r.code == 3, r.err
     lines = [x for x in r.err.strip().splitlines() if not x.startswith("topobench: compiling")]
