@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import subprocess
 
+import pytest
+
 from topobench.reproduce.report import default_report
 
 from helpers import ROOT, run_cli
@@ -79,3 +81,22 @@ def test_reproduce_quick_writes_its_own_report_and_never_replaces_a_full_one(tmp
     assert full.read_text() == before
     r = run_cli("reproduce", "fig14", "--worlds", "0", env={"TOPOBENCH_PLUGINS": ""}, cwd=tmp_path)
     assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "--worlds" in r.err, r.err
+
+
+def test_a_whole_file_write_that_fails_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
+    import os
+
+    from topobench.paths import write_whole
+
+    target = tmp_path / "board.json"
+    write_whole(target, "old\n")
+    write_whole(target, b"new\n")
+    assert target.read_text() == "new\n"
+
+    def refuse(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(OSError):
+        write_whole(target, "half")
+    assert target.read_text() == "new\n" and [p.name for p in tmp_path.iterdir()] == ["board.json"]

@@ -616,17 +616,13 @@ def write(doc: dict[str, Any], out_dir: Path) -> tuple[Path, Path]:
     """Write both files, each replaced whole (a temporary file renamed over it), so
     a failure never leaves a half-written board; OSError becomes a one-line error."""
     from .errors import TopobenchError
+    from .paths import write_whole
 
     j, m = board_paths(doc["competition"], out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
         for path, text in ((j, json.dumps(doc, indent=1) + "\n"), (m, markdown(doc))):
-            tmp = path.with_name(f".{path.name}.tmp")
-            try:
-                tmp.write_text(text)
-                os.replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
+            write_whole(path, text)
     except OSError as exc:
         raise TopobenchError(f"cannot write the leaderboard into {out_dir}: {exc.strerror or exc}") from None
     return j, m

@@ -23,6 +23,22 @@ def cache_home() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "topobench"
 
 
+def write_whole(path: Path, data: bytes | str) -> None:
+    """Replace ``path`` by ``data`` at once: written to a temporary file beside it
+    (a unique name, so concurrent writers never share one) and renamed over it, so
+    a reader, or a crash mid-write, sees the old file or the new one, never a part.
+    The temporary file is removed on any failure; OSError propagates."""
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def _existing_ancestor(p: Path) -> Path:
     for a in p.absolute().parents:
         if a.exists():

@@ -41,13 +41,12 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 from collections.abc import Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ..paths import cache_home
+from ..paths import cache_home, write_whole
 
 CACHE_ENV = "TOPOBENCH_DISCOVERY_CACHE"
 OFF = frozenset({"0", "off", "no", "false"})
@@ -119,14 +118,7 @@ def store(folder: Path, key: str, raw: bytes) -> None:
         return
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(raw)
-            os.replace(tmp, folder / f"{key}.json")
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_whole(folder / f"{key}.json", raw)
         _prune(folder)
     except OSError:
         pass

@@ -48,6 +48,7 @@ from pydantic import BaseModel, ConfigDict, StringConstraints, ValidationError
 from ..errors import InfrastructureError, TopobenchError
 from ..jsonio import NOT_JSON, first_error, parse_json
 from ..names import Label, Name
+from ..paths import write_whole
 from ..protocols import TrialResult
 
 
@@ -298,7 +299,5 @@ def repair(path: str | Path, drop_corrupt: bool = False) -> Repair:
     else:
         drop = {ln.number for ln in dropped}
         keep = b"".join(data[ln.start:ln.end] for ln in lines if ln.number not in drop)
-        tmp = p.with_name(p.name + ".repair-tmp")
-        tmp.write_bytes(keep)
-        os.replace(tmp, p)
+        write_whole(p, keep)
     return Repair(torn.number if torn else None, [ln.number for ln in bad], kept, aside)

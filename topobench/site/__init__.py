@@ -555,7 +555,7 @@ def write(sources: Sequence[Source], out_dir: Path, inputs: Sequence[Path] = ())
     over it); never one of ``inputs``.  Files of other competitions already there are
     left alone.  OSError becomes a one-line error."""
     from ..errors import OptionError, TopobenchError
-    from ..paths import check_output_dir, same_file
+    from ..paths import check_output_dir, same_file, write_whole
 
     pages = render(sources, out_dir)
     check_output_dir(out_dir, "--html")
@@ -566,12 +566,7 @@ def write(sources: Sequence[Source], out_dir: Path, inputs: Sequence[Path] = ())
     try:
         for path, text in zip(paths, pages.values()):
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.tmp")
-            try:
-                tmp.write_text(text, encoding="utf-8")
-                os.replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
+            write_whole(path, text)
     except OSError as exc:
         raise TopobenchError(f"cannot write the site into {out_dir}: {exc.strerror or exc}") from None
     return paths
