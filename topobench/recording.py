@@ -238,7 +238,12 @@ class TrialRecorder:
                     self._log_hypothesis(k, h)
                 self.drawn[k] = h
         truth = self.lineage.export()
-        rank = manager.rank_of(truth) if hasattr(manager, "rank_of") else lineage_rank(truth, manager.ranked())
+        every: list[dict[str, Any]] | None = None  # the whole ranked set, exported once a step when needed
+        if hasattr(manager, "rank_of"):
+            rank = manager.rank_of(truth)
+        else:
+            every = manager.ranked()
+            rank = lineage_rank(truth, every)
         top = ranked[0] if ranked else None
         self.steps.append(step)
         self.series["held"].append(held)
@@ -253,7 +258,10 @@ class TrialRecorder:
         if rank is None and not self.truth_lost:
             self.truth_lost = True
             rec.log("/events", rr.TextLog(f"step {step}: the true map dropped out of the retained set", level="WARN"))
-        closed = manager.has_closed() if hasattr(manager, "has_closed") else any(h["closed"] for h in manager.ranked())
+        if hasattr(manager, "has_closed"):
+            closed = manager.has_closed()
+        else:
+            closed = any(h["closed"] for h in (manager.ranked() if every is None else every))
         if not self.closed_seen and closed:
             self.closed_seen = True
             rec.log("/events", rr.TextLog(f"step {step}: a closed model first appears", level="INFO"))
