@@ -55,13 +55,25 @@ run at load 8-9 (13:06, 8.1 at its start, 3.5 at its end); 2., 3. and 5.'s
    -> 30.90 s) at N = 1000 (goal 3x: met at N = 100, not at N = 1000); with
    pruned blocks' new dispersions no longer stored, ``--only 5`` at load 1.6-3
    (13:21): 4.9x (10.16 s -> 2.08 s) and 2.8x (78.55 s -> 28.39 s) — still
-   short of 3x at N = 1000.
+   short of 3x at N = 1000.  Again at c4ad3da, ``--only 5`` on a quiet
+   machine (load 1.0 at 14:00-14:03, this run the only work): 5.1x (11.09 s
+   -> 2.18 s) and 2.5x (83.81 s -> 33.25 s): figure 5 at N = 1000 moves by
+   ~15% from run to run (28-35 s new, 76-85 s baseline), so a change must
+   win more than that to show.
 
 What did not help enough: packing the arguments (the views eat half the
 dispatch saved; a cheaper view needs a numba intrinsic), inlining the step
-body into the entry kernels (within the noise).  Left to try: features
-without ``plam`` (a pair dispersion is recomputable bit for bit from the two
-vertices' statistics, so copies would not move x * x numbers), and, for
+body into the entry kernels (within the noise).  Features without
+``plam`` (issue15d, not committed): a pair dispersion recomputed bit for bit
+from the two vertices' statistics when a vertex must find its minima again
+(its smallest pair grew past the second, or a second-smallest's did), with
+each vertex's two smallest and where they are kept: ``--only 5`` 3.8x and
+2.4x (9.09 s -> 2.39 s, 84.27 s -> 35.83 s; load 2.5 at 13:49); keeping
+each vertex's 4 smallest pairs (fewer recomputations) 4.1x and 2.5x (75.85 s
+-> 29.93 s, load 0.8), its 8 smallest 4.1x and 2.5x (85.00 s -> 34.23 s,
+load 1.0) -- within the noise of the committed engine's 2.5x in the same
+hour (above): the copies saved are paid back in recomputed pairs (O(nv M)
+divisions each).  Left to try: theta's per-candidate pass (56%), and, for
 N = 100 000, the join-target enumeration's scattered chunk reads.
 
 Where the time goes (cycle counters around the phases of ``_step``, before):
