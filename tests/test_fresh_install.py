@@ -63,22 +63,37 @@ def test_every_extra_a_message_names_exists():
     assert named and all(set(m.split(",")) <= extras for _, m in named), named
 
 
+def _made_by_the_readme() -> bool:
+    """Whether this interpreter's venv is the one ``.ci/run`` has just made with the README's
+    test command (it names it in ``TOPOBENCH_README_VENV``; nothing else is installed there)."""
+    made = os.environ.get("TOPOBENCH_README_VENV")
+    return bool(made) and Path(made).resolve() == Path(sys.prefix).resolve()
+
+
 @pytest.mark.slow  # a new venv and every dependency installed into it (~1-2 min with a warm pip cache)
 def test_the_readme_install_works_in_a_new_venv_with_its_bundled_pip(tmp_path):
-    copy = _copy_of_repository(tmp_path / "clone")
-    install = _readme_commands().install_part(_readme_commands().quickstart((copy / "README.md").read_text())["test"])
+    """The README's install, then what it must have given.  Under ``.ci/run`` the venv this
+    suite runs in is that install, just made from the checkout, so it is the one probed
+    (a second install of every dependency would double CI's longest step); elsewhere a
+    copy of the working tree is installed into a new venv, as a new user would."""
     env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
-    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
-    proc = subprocess.run(["bash", "-c", f"set -euo pipefail; {install}"], cwd=copy, env=env, capture_output=True,
-                          text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    if _made_by_the_readme():
+        copy, python = ROOT, Path(sys.executable)
+    else:
+        copy = _copy_of_repository(tmp_path / "clone")
+        install = _readme_commands().install_part(_readme_commands().quickstart((copy / "README.md").read_text())["test"])
+        env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+        proc = subprocess.run(["bash", "-c", f"set -euo pipefail; {install}"], cwd=copy, env=env, capture_output=True,
+                              text=True, timeout=900)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        python = copy / ".venv" / "bin" / "python"
     probe = """
 import importlib.metadata as md, json
 import pip, rerun, topobench, topobench_infogain, topobench_randomwalk, topobench_tabular
 print(json.dumps({"pip": pip.__version__, "topobench": topobench.__file__,
                   "plugins": sorted(ep.name for ep in md.entry_points(group="topobench"))}))
 """
-    seen = subprocess.run([str(copy / ".venv" / "bin" / "python"), "-c", probe], cwd=tmp_path, env=env,
+    seen = subprocess.run([str(python), "-c", probe], cwd=tmp_path, env=env,
                           capture_output=True, text=True, check=True)
     doc = json.loads(seen.stdout)
     assert doc["pip"] == ensurepip.version()  # nothing upgraded pip: the venv's own one did the install
