@@ -546,7 +546,7 @@ def reproduce(
                                          help="at most K worlds per row of the report, each with all its seeds "
                                               "(a smoke run; the same trials as the uncapped grid's first ones)"),
     report: Optional[Path] = typer.Option(None, "--out", help="the report (default results/paper-reproduction.md, "
-                                                             "results/paper-reproduction-quick.md with --quick)"),
+                                                             "results/paper-reproduction-quick.md with --quick or --worlds)"),
     results: Path = typer.Option(Path("results/reproduce"), "--results", help="folder of resumable results"),
     executor: str = typer.Option("local", "--executor", help="local or dask"),
     workers: Optional[int] = typer.Option(None, "--workers", min=1, help="parallel trials"),

@@ -76,12 +76,8 @@ class Traced:
         a = self.s.act(obs, belief)
         if isinstance(self.s, Refute):
             self.branch.append(self.s.rule)  # the rule of Refute.decide that chose the move
-            o = self.s.options
-            md = self.s._mean_degree()
-            dense = o.dense <= 0 or md >= o.dense
-            # the same test as Refute.act's first branch (opening_held is off by default)
-            self.opening.append(bool(self.s._opening and dense and self.s._step <= o.opening))
-            self.degree.append(md)
+            self.opening.append(self.s.rule == "opening")
+            self.degree.append(self.s._mean_degree())
         explores = False
         if a is not HALT:
             v, ref = truth["position"]
