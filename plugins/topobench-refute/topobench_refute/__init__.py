@@ -16,6 +16,17 @@ At every step, in this order:
    at least ``dense`` (3.0): on sparse worlds (30 nodes, density 1.2) long
    face walks lose the truth instead.  ``opening=0 crowded=0`` is refute 0.1.0.
 1. **Halt** (see below), when the rule says the map is done.
+1b. **Rivals** (``rivals`` = 20, with ``dense``; 0.3.0).  The held models with no
+   more vertices than the top one are those that could be first when the walk
+   ends (on a tie in vertices and pending gateways the parent's rank decides,
+   so a wrong twin of the truth can stay on top through coverage).  When two
+   of them disagree on a sequence of up to ``depth`` moves along edges they
+   know, it takes the best such sequence (scored as in 3, over those models
+   only): whatever is observed refutes one of them.  At most ``rivals`` such
+   steps in a row, so the walk cannot be held there.  On 0.2.0's failing
+   trials the truth was ranked second at coverage behind a 10-vertex twin
+   that one known move would have refuted; the mass-weighted score of 3
+   preferred moves refuting many larger models, and patience then explored.
 2. **Patience.**  Once ``patience`` (30) steps of any kind have passed since the
    trial began or since this rule last took a gateway, it walks the top
    model's known edges to that model's nearest pending gateway and takes it
@@ -111,6 +122,9 @@ class RefuteOptions(BaseModel):
                          "observed so far is at least this (0: always)")
     crowded: float = Field(0.5, ge=0.0, le=1.0, description="while at least this fraction of N (n, or 100) models "
                            "are held: no join tests, and an LBE move instead of exploring (0: off)")
+    rivals: int = Field(20, ge=0, description="with dense, before patience: while held models with no more vertices "
+                        "than the top one disagree on a sequence of up to depth moves along edges they know, take "
+                        "it, at most this many steps in a row (0: off, refute 0.2.0)")
 
 
 class Model:
@@ -319,6 +333,7 @@ class Refute:
         self._since_explore = 0
         self._step = 0
         self._opening = True
+        self._rival_run = 0
         self.rule = ""  #: the rule that chose the last move (see :meth:`decide`)
 
     def _prior(self) -> dict[int, float] | None:
@@ -371,6 +386,16 @@ class Refute:
             if best_plan(models, weights, o.depth)[0] <= 0.0:
                 return HALT, "halt"
         prior = self._prior()
+        if dense and o.rivals > 0 and self._rival_run < o.rivals:
+            # the models that could be first when the walk ends: settle them before anything else
+            rival = [1.0 if h.vertices <= top.vertices else 0.0 for h in hyps]
+            if sum(rival) > 1.0:
+                gain, plan = best_plan(models, rival, o.depth)
+                if gain > 0.0:
+                    self._rival_run += 1
+                    self._since_explore += 1
+                    return plan[0], "rival"
+        self._rival_run = 0
         gateway = path_to_gateway(models[0])
         if gateway is not None and self._since_explore >= o.patience:
             # refuting has had its turn: make progress along the top model
