@@ -193,3 +193,43 @@ def test_crowded_takes_an_lbe_move_instead_of_exploring_but_still_refutes():
     s = Refute(RefuteOptions(crowded=0.01, opening=0, p=1.0, halt=False))
     s.reset(0)
     assert s.act(Observation(degree=3), _split_on_2()) == 2
+
+
+# The rivals rule (0.3.0).  Two 4-vertex stars, the top and its twin, differ only on r = 2 (3 against
+# 4).  Eight 5-vertex models agree with the top on r = 2 but split 4 : 4 on r = 1, so the mass of
+# the whole set (rule 3) prefers r = 1; the models that could be first at the end are the two stars.
+def _big(d1):
+    degrees = [3, 1, d1, 3, 1]
+    edges = [(0, 0, 1, 0), (0, 1, 2, 0), (0, 2, 3, 0), (3, 1, 4, 0)]
+    pending = [(2, p) for p in range(1, d1)] + [(3, 2)]
+    return _view(degrees, edges, (0, 0), pending)
+
+
+def _twins_and_larger():
+    return _belief(_star(1, 2, 3), _star(1, 2, 4), *[_big(2)] * 4, *[_big(4)] * 4)
+
+
+def test_rivals_settle_the_models_that_could_be_first_before_the_mass():
+    s = Refute(RefuteOptions(opening=0, p=1.0, halt=False))  # rivals = 20 by default
+    s.reset(0)
+    assert s.decide(Observation(degree=3), _twins_and_larger()) == (2, "rival")
+    s = Refute(RefuteOptions(opening=0, p=1.0, halt=False, rivals=0))  # refute 0.2.0: the mass
+    s.reset(0)
+    assert s.decide(Observation(degree=3), _twins_and_larger()) == (1, "refute")
+
+
+def test_rivals_take_at_most_their_count_in_a_row_and_only_on_dense_worlds():
+    s = Refute(RefuteOptions(opening=0, p=1.0, halt=False, rivals=2))
+    s.reset(0)
+    rules = [s.decide(Observation(degree=3), _twins_and_larger())[1] for _ in range(4)]
+    assert rules == ["rival", "rival", "refute", "rival"]
+    s = Refute(RefuteOptions(opening=0, p=1.0, halt=False, dense=3.5))  # mean degree 3 < 3.5
+    s.reset(0)
+    assert s.decide(Observation(degree=3), _twins_and_larger()) == (1, "refute")
+
+
+def test_rivals_need_two_models_no_larger_than_the_top():
+    # one 4-vertex star on top, the split among the larger models only: rule 3 decides
+    s = Refute(RefuteOptions(opening=0, p=1.0, halt=False))
+    s.reset(0)
+    assert s.decide(Observation(degree=3), _belief(_star(1, 2, 3), *[_big(2)] * 4, *[_big(4)] * 4)) == (1, "refute")
