@@ -293,3 +293,21 @@ def test_executors_pass_a_tasks_kind_through_local_and_dask_entry_points():
     [(_, local)] = list(run_tasks("local", [task], Limits(120, 2048), 1))
     assert local["measures"] == want
     assert dask_trial(task.model_dump_json(), Limits(120, 2048))["measures"] == want
+
+
+def test_a_single_trial_row_shows_no_interval_for_a_mean_rather_than_nan():
+    # a capped report (--worlds 1, one seed) has rows of one trial: a mean has no interval there
+    exp = EXPERIMENTS["fig13"]
+
+    def rec(size, n):
+        return {"labels": {"size": size, "strategy": "lbe"}, "result": {
+            "status": "ok", "solved": True, "rank": 1, "cover_step": 50, "wall_s": 0.1,
+            "measures": {"n_needed": n, "wall_total_s": 0.5}}}
+
+    one, two = summarise(exp, [rec(10, 8.0), rec(20, 4.0), rec(20, 8.0)])
+    assert one["n_needed"] == 8.0 and one["n_needed_ci"] is None and one["wall_total_s_ci"] is None
+    assert one["ci"] is not None  # one trial's fraction still has its exact interval
+    assert two["n_needed_ci"] is not None
+    text = section(exp, True, [one, two], None, None)
+    assert "nan" not in text.lower()
+    assert "| 10 | lbe | 1 | 1.00 | [0.03, 1.00] | 8.0 | - | 8 |" in text

@@ -32,6 +32,8 @@ world.
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
@@ -63,6 +65,11 @@ class Interval:
 
     def pair(self) -> list[float]:
         return [self.low, self.high]
+
+    def known(self) -> list[float] | None:
+        """``[low, high]``, or None when there is no interval (too few values: NaN bounds),
+        so that boards and reports print "-" rather than ``[nan, nan]``."""
+        return None if math.isnan(self.low) or math.isnan(self.high) else self.pair()
 
 
 def clopper_pearson(successes: float, n: float) -> tuple[float, float]:

@@ -154,7 +154,7 @@ def entry_row(entry: str, plugin: str, version: str, trials: list[tuple[Any, dic
         "rank1": sum(r.get("rank") == 1 for r in results) / n,
         "median_cover": statistics.median(covers) if covers else None,
         "median_steps": statistics.median(steps) if steps else None,
-        "cost_ci": None if np.isnan(cost_ci.low) else cost_ci.pair(),
+        "cost_ci": cost_ci.known(),
         "max_hypotheses": max((r.get("max_hypotheses", 0) for r in results), default=0),
         "peak_rss_mb": max(rss) / 2**20 if rss else None,
         "peak_state_kb": max((r.get("peak_bytes", 0) for r in results), default=0) / 1024,

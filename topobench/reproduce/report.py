@@ -50,13 +50,13 @@ def _aggregate(name: str, results: list[dict[str, Any]], worlds: list[Any] | Non
         if not kept:
             return {}
         iv = intervals.proportion([v for _, v in kept], [w for w, _ in kept])
-        return {name: sum(v for _, v in kept) / len(kept), f"{name}_ci": iv.pair(), "_methods": {iv.method}}
+        return {name: sum(v for _, v in kept) / len(kept), f"{name}_ci": iv.known(), "_methods": {iv.method}}
     kept_n = [(w, float(v)) for w, v in pairs if v is not None]
     if not kept_n:
         return {}
     nums = [v for _, v in kept_n]
     iv = intervals.mean(nums, [w for w, _ in kept_n])
-    return {name: statistics.fmean(nums), f"{name}_ci": iv.pair(), "_methods": {iv.method},
+    return {name: statistics.fmean(nums), f"{name}_ci": iv.known(), "_methods": {iv.method},
             f"{name}_sd": statistics.stdev(nums) if len(nums) > 1 else 0.0,
             f"{name}_median": statistics.median(nums), f"{name}_max": max(nums)}
 
@@ -78,7 +78,7 @@ def summarise(exp: Experiment, records: list[dict[str, Any]]) -> list[dict[str, 
         n_solved = sum(solved)
         measured = [_aggregate(m, results, worlds) for m in exp.measures]
         rows.append({
-            **dict(key), "trials": len(results), "solved": n_solved / len(results), "ci": iv.pair(),
+            **dict(key), "trials": len(results), "solved": n_solved / len(results), "ci": iv.known(),
             "solved_count": n_solved,
             "rank1_of_solved": (sum(r.get("rank") == 1 for r in results) / n_solved) if n_solved else None,
             "median_cover": statistics.median(covers) if covers else None,
@@ -136,7 +136,8 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
             rs = sorted(rs, key=lambda r: xs_all.index(r[xk]))
             xs = [xs_all.index(r[xk]) for r in rs]
             if y == "solved":
-                err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
+                cis = [r["ci"] or [r["solved"], r["solved"]] for r in rs]
+                err = [[r["solved"] - c[0] for r, c in zip(rs, cis)], [c[1] - r["solved"] for r, c in zip(rs, cis)]]
                 ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
             else:
                 ax.plot(xs, [r[y] if r.get(y) is not None else float("nan") for r in rs], marker="o",
