@@ -180,6 +180,47 @@ def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_re
     assert "2 already in" in again.out and len(ResultsStore(results)) == 3
 
 
+def test_a_failure_that_persists_stops_the_run_early_instead_of_churning_through_every_trial(tmp_path):
+    # every trial fails outside itself (a broken environment): after FAIL_FAST of them in a row the
+    # run starts no more, says how many it did not start, stores nothing, and a rerun resumes them all
+    from topobench.harness.executors import FAIL_FAST, RETRIES
+
+    comp = tmp_path / "c.json"
+    many = json.loads(json.dumps(TINY))
+    many["tracks"][0]["suites"] = [{"suite": "ci-tiny", "worlds": 8, "repeats": 5}]  # 40 trials
+    comp.write_text(json.dumps(many))
+    results, calls = tmp_path / "r.jsonl", tmp_path / "calls"
+    script = textwrap.dedent(f"""
+        import sys
+        import topobench.harness.executors as ex
+        from topobench.errors import InfrastructureError
+        def broken(task, *a):
+            with open({str(calls)!r}, "a") as f:
+                f.write(task.key + "\\n")
+            raise InfrastructureError("preload", "the trial server could not preload topobench: broken")
+        ex.run_one = broken
+        from topobench.cli import main
+        sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
+                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "1"]
+        main()
+    """)
+    env = {**os.environ, **ENV, "COLUMNS": "200"}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 3, proc.stderr
+    errors = [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
+    assert errors == [f"topobench: error: preload: {FAIL_FAST} trial(s) not run (not stored; rerun to resume): "
+                      "the trial server could not preload topobench: broken",
+                      f"topobench: error: stopped early: {FAIL_FAST} trials in a row could not be run, so "
+                      f"{40 - FAIL_FAST} more trial(s) were not started (rerun to resume)"]
+    tried = calls.read_text().splitlines()
+    assert len(set(tried)) == FAIL_FAST and len(tried) == FAIL_FAST * (1 + RETRIES)  # each retried, then no more
+    assert not results.exists() or results.read_text() == ""
+    assert not (tmp_path / "lb").exists()
+    again = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
+    assert again.code == 0, again.err
+    assert len(ResultsStore(results)) == 40
+
+
 def _free_port() -> int:
     import socket
 

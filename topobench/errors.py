@@ -86,13 +86,20 @@ class InfrastructureFailures(TopobenchError):
     per kind (:meth:`lines`) and exits with status 3.
     """
 
-    def __init__(self, failures: "list[InfrastructureError]") -> None:
+    def __init__(self, failures: "list[InfrastructureError]", not_started: int = 0, streak: int = 0) -> None:
         self.failures = failures
+        #: trials never attempted: the run stopped early after ``streak`` such failures in a row
+        self.not_started = not_started
+        self.streak = streak
         super().__init__("; ".join(self.lines()))
 
     def lines(self) -> list[str]:
         by_kind: dict[str, list[InfrastructureError]] = {}
         for f in self.failures:
             by_kind.setdefault(f.kind, []).append(f)
-        return [f"{kind}: {len(fs)} trial(s) not run (not stored; rerun to resume): {fs[0]}"
-                for kind, fs in sorted(by_kind.items())]
+        out = [f"{kind}: {len(fs)} trial(s) not run (not stored; rerun to resume): {fs[0]}"
+               for kind, fs in sorted(by_kind.items())]
+        if self.not_started:
+            out.append(f"stopped early: {self.streak} trials in a row could not be run, so "
+                       f"{self.not_started} more trial(s) were not started (rerun to resume)")
+        return out

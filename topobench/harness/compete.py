@@ -227,16 +227,22 @@ def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, con
     A trial that still fails for a reason outside it after the executor's retries
     (:class:`~topobench.errors.InfrastructureError`) is not stored; once every
     other result is in, they are raised together as
-    :class:`~topobench.errors.InfrastructureFailures`."""
+    :class:`~topobench.errors.InfrastructureFailures`, which also says how many
+    trials the executor never started because such failures persisted
+    (:data:`~topobench.harness.executors.FAIL_FAST` in a row)."""
     failed = 0
     unrun: list[InfrastructureError] = []
+    streak = seen = 0
     t0 = time.monotonic()
 
     def take(task: Task, outcome: dict[str, Any] | InfrastructureError) -> None:
-        nonlocal failed
+        nonlocal failed, streak, seen
+        seen += 1
         if isinstance(outcome, InfrastructureError):
             unrun.append(outcome)
+            streak += 1
             return
+        streak = 0
         store.append(record_of(task, outcome))
         failed += outcome["status"] in FAILED
 
@@ -251,12 +257,12 @@ def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, con
                 bar.update(job, advance=1, failed=failed)
     else:
         every = max(1, len(todo) // 20)
-        for k, (task, outcome) in enumerate(stream, 1):
+        for task, outcome in stream:
             take(task, outcome)
-            if k % every == 0 or k == len(todo):
+            if seen % every == 0 or seen == len(todo):
                 el = time.monotonic() - t0
-                eta = el / k * (len(todo) - k)
-                console.print(f"trials {k}/{len(todo)} done, {failed} failed, {el:.0f} s elapsed, ETA {eta:.0f} s")
+                eta = el / seen * (len(todo) - seen)
+                console.print(f"trials {seen}/{len(todo)} done, {failed} failed, {el:.0f} s elapsed, ETA {eta:.0f} s")
     if unrun:
-        raise InfrastructureFailures(unrun)
+        raise InfrastructureFailures(unrun, not_started=len(todo) - seen, streak=streak)
     return failed

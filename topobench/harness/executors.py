@@ -64,6 +64,7 @@ import threading
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import closing
 from typing import Any
 
 from ..competitions import Task
@@ -74,6 +75,10 @@ from .referee import Batch, ContestantPool
 EXECUTORS = ("local", "dask")
 #: an infrastructure failure of a trial is retried this many times before it is reported
 RETRIES = 2
+#: this many trials in a row that end in an infrastructure failure (each after its retries),
+#: with no result between, and the executor starts no more: the environment is broken (an
+#: install, a sandbox that cannot start), and the rest would fail the same way
+FAIL_FAST = 8
 #: a trial's result, or the infrastructure failure that remained after the retries
 Outcome = dict[str, Any] | InfrastructureError
 #: plain trials one contestant child runs in a row, at most (``compete --batch``)
@@ -408,6 +413,21 @@ class _Work:
             self._running.remove(todo)
 
 
+class _Streak:
+    """The trials that ended, in a row, in an infrastructure failure after their retries
+    (shared by an executor's workers): :data:`FAIL_FAST` of them stop the run."""
+
+    def __init__(self) -> None:
+        self._n = 0
+        self._lock = threading.Lock()
+
+    def saw(self, outcome: Outcome) -> bool:
+        """Count one final outcome; True once the run should start nothing more."""
+        with self._lock:
+            self._n = self._n + 1 if isinstance(outcome, InfrastructureError) else 0
+            return self._n >= FAIL_FAST
+
+
 def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict[str, Record], reg: Any = None,
               contestants: ContestantPool | None = None, batch: int = BATCH) -> Iterator[tuple[Task, Outcome]]:
     """``workers`` threads here, each feeding its own :class:`RefereeProcess` (pinned
@@ -418,6 +438,7 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
     stop = threading.Event()
     work = _Work(batches(tasks, batch), stop)
     tries = dict.fromkeys((t.key for t in tasks), 1)
+    streak = _Streak()
     cpus = pin_cpus()
     n = max(1, workers)
     referees = [RefereeProcess(limits, reg, cpus[i % len(cpus)] if cpus else None, n) for i in range(n)]
@@ -429,12 +450,17 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
         try:
             while (todo := work.take(have)) is not None:
                 try:
-                    for task, outcome in run_batch(todo, limits, records, referee, reg):
-                        if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
-                            tries[task.key] += 1
-                            todo.put_back(task)  # run again next, on a fresh child
-                        else:
-                            finished.put((task, outcome))
+                    with closing(run_batch(todo, limits, records, referee, reg)) as ran:
+                        for task, outcome in ran:
+                            if isinstance(outcome, InfrastructureError) and tries[task.key] <= RETRIES:
+                                tries[task.key] += 1
+                                todo.put_back(task)  # run again next, on a fresh child
+                            else:
+                                finished.put((task, outcome))
+                                if streak.saw(outcome):
+                                    stop.set()
+                            if stop.is_set():
+                                break  # the caller stopped reading: the rest of the batch is not run
                 finally:
                     work.done(todo)
         except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
@@ -507,6 +533,7 @@ def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: di
         f = submit(b)
         pending[f.key] = (f, b)
     tries = dict.fromkeys((t.key for t in tasks), 1)
+    streak = _Streak()
     stream = dask_completed([f for f, _ in pending.values()])
     for f in stream:
         _, done = pending.pop(f.key)
@@ -530,6 +557,10 @@ def _dask_stream(client: Any, tasks: Sequence[Task], limits: Limits, records: di
                 again.append(task)
                 continue
             yield task, outcome
+            if streak.saw(outcome):
+                for g, _ in pending.values():
+                    g.cancel()
+                return
         if again:
             f = submit(again)
             pending[f.key] = (f, again)
