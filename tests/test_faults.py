@@ -147,37 +147,50 @@ def test_an_infrastructure_failure_is_retried_in_a_fresh_run_and_then_stored_onc
     assert len(lines) == len(tasks) == len({json.loads(x)["key"] for x in lines})
 
 
-def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_resumes(tmp_path):
-    comp = tmp_path / "c.json"
-    comp.write_text(json.dumps(TINY))
-    results = tmp_path / "r.jsonl"
-    script = textwrap.dedent(f"""
+def _compete_with_run_one_broken(tmp_path: Path, comp: dict, broken: str, workers: int) -> tuple[Path, list[str]]:
+    """``topobench compete`` in a fresh interpreter whose executor's ``run_one`` is replaced by
+    ``broken`` (the source of a function ``broken(task, *a)``; ``real`` is the original);
+    it must exit 3.  The results file and the one-line errors it printed."""
+    path, results = tmp_path / "c.json", tmp_path / "r.jsonl"
+    path.write_text(json.dumps(comp))
+    script = textwrap.dedent("""
         import sys
         import topobench.harness.executors as ex
         from topobench.errors import InfrastructureError
         real = ex.run_one
-        def broken(task, *a):
-            if task.spec.world == "ci-tiny:1":
-                raise InfrastructureError("plugin-mismatch", "entry 'lbe' differs on worker w1")
-            return real(task, *a)
+    """) + textwrap.dedent(broken) + textwrap.dedent(f"""
         ex.run_one = broken
         from topobench.cli import main
-        sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
-                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "2"]
+        sys.argv = ["topobench", "compete", {str(path)!r}, "--results", {str(results)!r},
+                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "{workers}"]
         main()
     """)
     env = {**os.environ, **ENV, "COLUMNS": "200"}
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 3, proc.stderr
-    errors = [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
+    assert not (tmp_path / "lb").exists()  # no board from an incomplete run
+    return results, [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
+
+
+def _resumes(tmp_path: Path, results: Path) -> str:
+    again = run_cli("compete", str(tmp_path / "c.json"), "--results", str(results), "--out", str(tmp_path / "lb"),
+                    env=ENV)
+    assert again.code == 0, again.err
+    return again.out
+
+
+def test_a_persistent_infrastructure_failure_is_never_stored_and_exits_3_then_resumes(tmp_path):
+    results, errors = _compete_with_run_one_broken(tmp_path, TINY, """
+        def broken(task, *a):
+            if task.spec.world == "ci-tiny:1":
+                raise InfrastructureError("plugin-mismatch", "entry 'lbe' differs on worker w1")
+            return real(task, *a)
+    """, workers=2)
     assert errors == ["topobench: error: plugin-mismatch: 1 trial(s) not run (not stored; rerun to resume): "
                       "entry 'lbe' differs on worker w1"]
     stored = [json.loads(x) for x in results.read_text().splitlines()]
     assert len(stored) == 2 and all(r["world"] != 1 for r in stored)
-    assert not (tmp_path / "lb").exists()  # no board from an incomplete run
-    again = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
-    assert again.code == 0, again.err
-    assert "2 already in" in again.out and len(ResultsStore(results)) == 3
+    assert "2 already in" in _resumes(tmp_path, results) and len(ResultsStore(results)) == 3
 
 
 def test_a_failure_that_persists_stops_the_run_early_instead_of_churning_through_every_trial(tmp_path):
@@ -185,29 +198,15 @@ def test_a_failure_that_persists_stops_the_run_early_instead_of_churning_through
     # run starts no more, says how many it did not start, stores nothing, and a rerun resumes them all
     from topobench.harness.executors import FAIL_FAST, RETRIES
 
-    comp = tmp_path / "c.json"
     many = json.loads(json.dumps(TINY))
     many["tracks"][0]["suites"] = [{"suite": "ci-tiny", "worlds": 8, "repeats": 5}]  # 40 trials
-    comp.write_text(json.dumps(many))
-    results, calls = tmp_path / "r.jsonl", tmp_path / "calls"
-    script = textwrap.dedent(f"""
-        import sys
-        import topobench.harness.executors as ex
-        from topobench.errors import InfrastructureError
+    calls = tmp_path / "calls"
+    results, errors = _compete_with_run_one_broken(tmp_path, many, f"""
         def broken(task, *a):
             with open({str(calls)!r}, "a") as f:
                 f.write(task.key + "\\n")
             raise InfrastructureError("preload", "the trial server could not preload topobench: broken")
-        ex.run_one = broken
-        from topobench.cli import main
-        sys.argv = ["topobench", "compete", {str(comp)!r}, "--results", {str(results)!r},
-                    "--out", {str(tmp_path / 'lb')!r}, "--workers", "1"]
-        main()
-    """)
-    env = {**os.environ, **ENV, "COLUMNS": "200"}
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 3, proc.stderr
-    errors = [x for x in proc.stderr.splitlines() if x.startswith("topobench: error:")]
+    """, workers=1)
     assert errors == [f"topobench: error: preload: {FAIL_FAST} trial(s) not run (not stored; rerun to resume): "
                       "the trial server could not preload topobench: broken",
                       f"topobench: error: stopped early: {FAIL_FAST} trials in a row could not be run, so "
@@ -215,9 +214,7 @@ def test_a_failure_that_persists_stops_the_run_early_instead_of_churning_through
     tried = calls.read_text().splitlines()
     assert len(set(tried)) == FAIL_FAST and len(tried) == FAIL_FAST * (1 + RETRIES)  # each retried, then no more
     assert not results.exists() or results.read_text() == ""
-    assert not (tmp_path / "lb").exists()
-    again = run_cli("compete", str(comp), "--results", str(results), "--out", str(tmp_path / "lb"), env=ENV)
-    assert again.code == 0, again.err
+    _resumes(tmp_path, results)
     assert len(ResultsStore(results)) == 40
 
 
