@@ -434,6 +434,12 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
         (contrib, "(HMA, N = 100)", lambda: hma_n),
         (readme, "runs up to 16 trials of one entry in a row", lambda: executors.BATCH == 16
          and "(default 16 locally" in inspect.signature(cli.compete).parameters["batch"].default.help),
+        (readme, "retried twice on a fresh process", lambda: executors.RETRIES == 2),
+        (readme, "one line per kind of failure and exit status 3", lambda: _asserted_in(
+            "tests/test_faults.py::_compete_with_run_one_broken", "proc.returncode == 3")),
+        (readme, "When 8 trials in a row fail that way", lambda: executors.FAIL_FAST == 8 and _asserted_in(
+            "tests/test_faults.py::test_a_failure_that_persists_stops_the_run_early_instead_of_churning_through_every_trial",
+            "len(set(tried)) == FAIL_FAST")),
         (readme, "8 per task on Dask", lambda: executors.DASK_BATCH == 8
          and ", 8 on Dask;" in inspect.signature(cli.compete).parameters["batch"].default.help),
         (readme, "wall time under 0.2.0, built in its own worktree",
