@@ -193,3 +193,47 @@ def test_run_connect_streams_to_a_running_server(tmp_path):
     assert [s for s, _ in _scalars(saved, "held")] == list(range(31))
     both = run_cli("run", "--world", "ci-tiny:0", "--spawn", "--connect", "rerun+http://127.0.0.1:1/proxy")
     assert both.code == 2 and "--spawn starts a viewer" in both.err
+
+
+def test_the_referees_rank_of_the_truth_is_the_rank_among_its_exported_maps():
+    # a recording asks the refereed manager for the truth's rank and for a closed model at every
+    # step; it answers on the validated models, and must give what the exported dicts give
+    from topobench.harness.lineage import TrueLineage, lineage_rank
+    from topobench.harness.referee import _SNAP, RemoteManager
+    from topobench.harness.trial import run_trial
+    from topobench.protocols import TrialSpec
+
+    class Stub:  # the contestant's side as RemoteManager reads it: no final blob, a snapshot
+        final = None
+
+        def snap(self):
+            return self.snapshot
+
+    checked = {"steps": 0, "held": 0, "ranked": set()}
+
+    class Compare:
+        def on_start(self, world, robot, manager):
+            self.lineage = TrueLineage(world)
+
+        def on_step(self, step, action, obs, robot, manager):
+            self.lineage.move(action)
+            exported = manager.ranked()
+            stub = Stub()
+            stub.snapshot = _SNAP.validate_json(json.dumps({"held": len(exported), "ranked": exported,
+                                                            "status": "ok", "recoveries": []}))  # as sent
+            remote = RemoteManager.__new__(RemoteManager)
+            remote._c = stub
+            truth = self.lineage.export()
+            assert remote.rank_of(truth) == lineage_rank(truth, exported)
+            assert remote.has_closed() == any(h["closed"] for h in exported)
+            checked["steps"] += 1
+            checked["ranked"].add(remote.rank_of(truth))
+
+        def on_end(self, result, robot, manager):
+            pass
+
+    spec = TrialSpec(world="paper-10-1.6:3", strategy="lbe", manager="hma", manager_options={"n": 20},
+                     stop="steps:150", seed=4)
+    run_trial(spec, observer=Compare())
+    assert checked["steps"] == 150
+    assert len(checked["ranked"]) > 2  # the truth moved through several ranks (and may have dropped)

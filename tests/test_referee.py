@@ -554,6 +554,8 @@ GOOD_HYP = {"vertices": 2, "pending": 1, "closed": False, "degrees": [2, 1], "ed
     ({"vertices": True}, "valid integer"),              # true is no int
     ({"degrees": [2]}, "1 degrees for 2 vertices"),
     ({"edges": [[0, 0, 1, 5]]}, "port (1, 5) does not exist"),
+    ({"edges": [[0, 0, 5, 0]]}, "port (5, 0) does not exist"),  # a vertex past the last
+    ({"edges": [[0, 1, 1, 0]], "pending_ports": [[0, 1]]}, "port (0, 1) is used twice"),  # the first, in order
     ({"pending_ports": []}, "neither joined nor pending"),
     ({"pending_ports": [[0, 0]]}, "used twice"),
     ({"closed": True}, "closed flag disagrees"),

@@ -115,21 +115,20 @@ class Hypothesis(BaseModel):
         n, deg = self.vertices, self.degrees
         if len(deg) != n:
             raise ValueError(f"{len(deg)} degrees for {n} vertices")
-        seen: set[tuple[int, int]] = set()
-
-        def port(v: int, p: int) -> None:
-            if v >= n or p >= deg[v]:
-                raise ValueError(f"port ({v}, {p}) does not exist")
-            if (v, p) in seen:
-                raise ValueError(f"port ({v}, {p}) is used twice")
-            seen.add((v, p))
-
-        for v, p, w, s in self.edges:
-            port(v, p)
-            port(w, s)
-        for v, p in self.pending_ports:
-            port(v, p)
-        if len(seen) != sum(deg):
+        # every port an edge or a gateway names, in order: checked at once (a recorded run
+        # validates the whole held set every step), and walked one by one only to name the
+        # first one that is wrong
+        ports = [q for v, p, w, s in self.edges for q in ((v, p), (w, s))]
+        ports += self.pending_ports
+        if not (all(v < n and p < deg[v] for v, p in ports) and len(set(ports)) == len(ports)):
+            seen: set[tuple[int, int]] = set()
+            for v, p in ports:
+                if v >= n or p >= deg[v]:
+                    raise ValueError(f"port ({v}, {p}) does not exist")
+                if (v, p) in seen:
+                    raise ValueError(f"port ({v}, {p}) is used twice")
+                seen.add((v, p))
+        if len(ports) != sum(deg):
             raise ValueError("some port is neither joined nor pending")
         if self.pending != len(self.pending_ports) or self.closed != (self.pending == 0):
             raise ValueError("pending count or closed flag disagrees with the gateways")
@@ -434,6 +433,20 @@ class RemoteManager:
     def ranked(self, limit: int | None = None) -> list[dict[str, Any]]:
         hyps = self._ranked()
         return _dump(hyps if limit is None else hyps[:limit])
+
+    def rank_of(self, hyp: dict[str, Any]) -> int | None:
+        """``lineage_rank(hyp, self.ranked())``, compared on the validated models instead of
+        exporting the whole held set as dicts (a recording asks at every step: that export was
+        a fifth of a recorded step's cost)."""
+        key = (hyp["vertices"], hyp["pending"], list(hyp["degrees"]), [tuple(e) for e in hyp["edges"]],
+               [tuple(q) for q in hyp["pending_ports"]], tuple(hyp["position"]))
+        for i, h in enumerate(self._ranked()):
+            if (h.vertices, h.pending, h.degrees, h.edges, h.pending_ports, h.position) == key:
+                return i + 1
+        return None
+
+    def has_closed(self) -> bool:
+        return any(h.closed for h in self._ranked())
 
     @property
     def held(self) -> int:
