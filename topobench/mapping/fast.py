@@ -1314,12 +1314,12 @@ class FastEngine:
         st = self.store
         h = int(self.slot[rank])
         nv = int(st.hdr[h, H_NV])
-        recs = st.records(h, nv)
-        degrees = [int(x) for x in recs[:, 0]]
+        recs = st.records(h, nv).tolist()  # Python ints at once: indexing the array per port cost ~20x
+        degrees = [r[0] for r in recs]
         edges, pending = [], []
-        for v in range(nv):
-            for p in range(degrees[v]):
-                e = int(recs[v, 1 + p])
+        for v, r in enumerate(recs):
+            for p in range(r[0]):
+                e = r[1 + p]
                 if e == PENDING:
                     pending.append([v, p])
                 elif e >= 0:
