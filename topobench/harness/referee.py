@@ -76,10 +76,12 @@ from .. import wire
 from ..errors import InfrastructureError, OptionError, TrialFault
 from ..protocols import HALT, Observation, TrialResult, TrialSpec
 from ..robot import Robot
-from ..stop import StopRule
+from ..stop import StopRule, parse_stop
+from ..worlds.world import World
 from .catalog import contestant_argv, contestant_env
 from .isolation import STDERR_TAIL, Limits
 from .trial import TrialObserver, TrialOutcome, continues, run_trial
+from .worlds import resolve_world
 
 ZYGOTE_START_S = 300.0  #: a first run on a machine compiles the kernels (~20 s), under load more
 ZYGOTE_OVERHEAD_MB = 512  #: the zygote's own interpreter, inside the sandbox's one budget
@@ -808,8 +810,9 @@ def _open(pool: ContestantPool, plugins: tuple[str, ...], request: dict[str, Any
     return zygote, conn
 
 
-def _walk(spec: TrialSpec, conn: Contestant, reg: Any, observer: TrialObserver | None) -> Refereed:
-    outcome = run_trial(spec, reg, observer=observer,
+def _walk(spec: TrialSpec, conn: Contestant, reg: Any, observer: TrialObserver | None,
+          world: World | None = None) -> Refereed:
+    outcome = run_trial(spec, reg, world=world, observer=observer,
                         agents=lambda stop, robot: (RemoteStrategy(conn), RemoteManager(conn, stop, robot)))
     final = conn.final
     return Refereed(outcome, final.stats.peak_rss or None if final is not None else None, None,
@@ -867,6 +870,11 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
     (``topobench check``'s determinism test).  Each walk has its own limits."""
     from ..plugins import builtin_registry
 
+    reg = reg or builtin_registry()
+    # the trial's own input first (a bad stop rule or world is the caller's one-line error):
+    # it costs no contestant, whose sandboxed interpreter loads the engine
+    parse_stop(spec.stop)
+    world = resolve_world(spec.world, reg)
     zygote, conn = _open(pool, plugins, _request(spec, limits, pool), limits)
     done: list[Refereed] = []
     try:
@@ -879,7 +887,7 @@ def referee_walks(spec: TrialSpec, limits: Limits, plugins: tuple[str, ...], poo
                     conn.again()
                 except TrialFault:
                     pass
-            done.append(_walk(spec, conn, reg or builtin_registry(), observer if k == 0 else None))
+            done.append(_walk(spec, conn, reg, observer if k == 0 else None, world))
     finally:
         _settle(zygote, conn, done, reuse=False)
     return done
