@@ -81,7 +81,9 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
                 _PRIMED[python] = cache
                 return cache
             env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), **THREAD_ENV}
-            done = subprocess.run([python, "-c", _PRIME_SCRIPT], env=env, capture_output=True, text=True)
+            # -P: not the working folder first on the path, where a folder named topobench (a
+            # clone) would be compiled instead of the installed one, leaving the cache cold
+            done = subprocess.run([python, "-P", "-c", _PRIME_SCRIPT], env=env, capture_output=True, text=True)
             if done.returncode != 0:
                 tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
                 raise InfrastructureError("sandbox", f"compiling the numba kernels for the sandbox failed: {tail}")
