@@ -330,7 +330,10 @@ def discover(validate: Iterable[tuple[str, str, dict[str, Any]]] = (), sandbox: 
                                                     e.options.model_json_schema())
     found, refused = installed_plugins() if plugins else ({}, [])
     cat.failures += refused
-    request = {"validate": [list(v) for v in validate]}
+    # a built-in's options are checked here (Catalog.check_options), and no plugin may own a
+    # built-in's name: the plugins are asked only about the rest, so a request (part of the
+    # discovery cache's key) naming built-ins alone is the same as one naming none
+    request = {"validate": [list(v) for v in validate if v[1] not in reg.entries.get(v[0], {})]}
     timeout_s = discovery_timeout()
     if found:
         with ThreadPoolExecutor(max_workers=min(4, len(found))) as pool:
