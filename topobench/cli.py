@@ -175,10 +175,13 @@ def run(
             check_output_file(path, what)  # before the trial runs, not after
     spec = TrialSpec(world=world, strategy=strategy, strategy_options=parse_kv(strategy_option), manager=manager,
                      manager_options=parse_kv(manager_option), stop=stop, features=_features(features), seed=seed)
+    from .harness.worlds import split_ref
+
     builtins = builtin_registry()
-    suite = world.rpartition(":")[0]
+    # a reference that is neither a file nor SUITE:INDEX is an error whatever is installed
+    ref = None if _is_file(world) else split_ref(world)
     need_plugins = (strategy not in builtins.entries["strategy"] or manager not in builtins.entries["manager"]
-                    or (not _is_file(world) and suite not in builtins.entries["suite"]))
+                    or (ref is not None and ref[0] not in builtins.entries["suite"]))
     cat = _catalog([("strategy", strategy, spec.strategy_options), ("manager", manager, spec.manager_options)],
                    sandbox, plugins=need_plugins)
     cat.check_options("strategy", strategy, spec.strategy_options)
