@@ -159,8 +159,7 @@ def _compete(comp: Competition, cat: Catalog, tasks: list[Task], store: ResultsS
         # fails its checks, or has nothing left to run, never pays for it.
         from .isolation import start_soon
 
-        # the referees of plain trials never run the engine: no kernels in their preload
-        start_soon(kernels=any(t.kind is not None for t in todo))
+        start_soon()
     skipped = len(tasks) - len(todo)
     limits = Limits(comp.time_limit_s, comp.memory_mb, step_limit_s=comp.step_time_limit_s, sandbox=sandbox)
     console.print(f"competition {comp.name} v{comp.version}: {len(tasks)} trials, {skipped} already in {results}, "

@@ -174,11 +174,8 @@ class RefereeProcess:
     ran (``worker-lost``) and is started anew for the next.
     """
 
-    def __init__(self, limits: Limits, reg: Any, cpu: int | None, concurrent: int, kernels: bool = True) -> None:
-        """``kernels``: whether a forkserver started for it warms the engine's kernels
-        (needed only when trial kinds run beside it, forked from the same server)."""
+    def __init__(self, limits: Limits, reg: Any, cpu: int | None, concurrent: int) -> None:
         self._args = (limits, reg, cpu, concurrent)
-        self._kernels = kernels
         self._conn: Any = None
         self._proc: Any = None
         self.described: dict[str, Any] | None = None  #: its pool's sandbox provenance, once a trial ran
@@ -186,7 +183,7 @@ class RefereeProcess:
     def _start(self) -> None:
         from .isolation import _context
 
-        ctx = _context(self._kernels)
+        ctx = _context()
         self._conn, theirs = ctx.Pipe()
         self._proc = ctx.Process(target=_referee_process, args=(theirs, *self._args), daemon=True)
         self._proc.start()
@@ -423,8 +420,7 @@ def run_local(tasks: Sequence[Task], limits: Limits, workers: int, records: dict
     tries = dict.fromkeys((t.key for t in tasks), 1)
     cpus = pin_cpus()
     n = max(1, workers)
-    kinds = any(t.kind is not None for t in tasks)  # trusted trial kinds need the kernels in the forkserver
-    referees = [RefereeProcess(limits, reg, cpus[i % len(cpus)] if cpus else None, n, kinds) for i in range(n)]
+    referees = [RefereeProcess(limits, reg, cpus[i % len(cpus)] if cpus else None, n) for i in range(n)]
     #: a result, a worker's unexpected exception, or None when a worker has finished
     finished: queue.SimpleQueue[tuple[Task, Outcome] | BaseException | None] = queue.SimpleQueue()
 

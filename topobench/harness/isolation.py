@@ -49,12 +49,8 @@ from ..protocols import TrialResult, TrialSpec
 
 STDERR_TAIL = 2000
 PRELOAD = "topobench.harness.warm"
-#: set in the forkserver's environment alone (:mod:`.warm` removes it at once): ``"0"`` when
-#: the server need not warm the kernels
-PRELOAD_KERNELS_ENV = "TOPOBENCH_PRELOAD_KERNELS"
 _CTX: Any = None
 _CTX_LOCK = threading.Lock()
-_KERNELS: bool | None = None  #: whether the running forkserver warmed the kernels (None: not started here)
 
 
 @dataclass(frozen=True)
@@ -65,74 +61,48 @@ class Limits:
     sandbox: str = "auto"  #: how contestants are confined (:mod:`.sandbox`)
 
 
-def _context(kernels: bool = True) -> Any:
-    """The forkserver context, its server running (started again if it died).
-
-    ``kernels=False``: the caller forks only referees of plain trials, which never
-    run the engine (their contestants do, in zygotes that warm it themselves), so a
-    server this call starts skips warming the kernels (about 2.5 s of CPU, the most
-    of its preload).  A later call that needs them replaces such a server."""
-    global _CTX, _KERNELS
+def _context() -> Any:
+    """The forkserver context, its server running (started again if it died)."""
+    global _CTX
     with _CTX_LOCK:
         if _CTX is None:
             _CTX = mp.get_context("forkserver")
             _CTX.set_forkserver_preload([PRELOAD])
-        if kernels and _KERNELS is False:
-            _stop_forkserver()  # the running one lacks the kernels a trial kind needs
-        _ensure_forkserver(kernels)
+        _ensure_forkserver()
     return _CTX
 
 
-def start_soon(kernels: bool = True) -> None:
+def start_soon() -> None:
     """Start the forkserver in the background: its preload (the kernels and the
     built-in suites, about a second) then overlaps with what the caller does
     meanwhile (``compete`` starts the contestants' sandboxes) instead of
     delaying the first trial.  Nothing to do on failure: the first
-    :func:`_context` tries again and reports it.  ``kernels``: as for :func:`_context`."""
-    threading.Thread(target=_quietly_started, args=(kernels,), name="forkserver-start", daemon=True).start()
+    :func:`_context` tries again and reports it."""
+    threading.Thread(target=_quietly_started, name="forkserver-start", daemon=True).start()
 
 
-def _quietly_started(kernels: bool) -> None:
+def _quietly_started() -> None:
     try:
-        _context(kernels)
+        _context()
     except Exception:  # noqa: BLE001 - the caller's own start reports it
         pass
 
 
-def _stop_forkserver() -> None:
-    """Stop the forkserver this process started (the processes forked from it live on)."""
-    global _KERNELS
-    from multiprocessing import forkserver
-
-    stop = getattr(forkserver._forkserver, "_stop", None)
-    if stop is not None:
-        stop()
-        _KERNELS = None
-
-
-def _ensure_forkserver(kernels: bool = True) -> None:
+def _ensure_forkserver() -> None:
     """Start the forkserver, unless it runs, with ``PYTHONSAFEPATH=1`` in its
-    environment (only there: this process's environment is restored at once),
-    and :data:`PRELOAD_KERNELS_ENV` ``=0`` unless ``kernels``.
+    environment (only there: this process's environment is restored at once).
     Done here, not left to ``Process.start``, which would start it without."""
-    global _KERNELS
     from multiprocessing import forkserver
 
-    fs = forkserver._forkserver
-    before = getattr(fs, "_forkserver_pid", None)
-    overrides = {"PYTHONSAFEPATH": "1", PRELOAD_KERNELS_ENV: "1" if kernels else "0"}
-    saved = {k: os.environ.get(k) for k in overrides}
-    os.environ.update(overrides)
+    saved = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
     try:
         forkserver.ensure_running()
     finally:
-        for k, v in saved.items():
-            if v is None:
-                del os.environ[k]
-            else:
-                os.environ[k] = v
-    if getattr(fs, "_forkserver_pid", None) != before:  # this call started one
-        _KERNELS = kernels
+        if saved is None:
+            del os.environ["PYTHONSAFEPATH"]
+        else:
+            os.environ["PYTHONSAFEPATH"] = saved
 
 
 def preload_failure() -> str | None:

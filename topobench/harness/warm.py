@@ -2,9 +2,8 @@
 it forks trial processes.
 
 Warming the numba kernels here (:func:`.kernels.warm`) means every forked trial
-starts with them already loaded, instead of paying ~0.2 s for them per trial
-(a server that forks only the referees of plain trials skips it: they never run
-the engine), and the built-in suites are loaded once, not by each trial.  Only the built-ins
+starts with them already loaded, instead of paying ~0.2 s for them per trial,
+and the built-in suites are loaded once, not by each trial.  Only the built-ins
 are loaded, and the process-wide registry is restricted to them: the
 forkserver of trusted trial kinds must never import a plugin.
 
@@ -16,26 +15,15 @@ of anything else, printing a traceback.  A failure is kept in :data:`FAILURE`
 
 from __future__ import annotations
 
-import os
-
 #: why the preload failed (one line), or None
 FAILURE: str | None = None
-#: whether the kernels were warmed here: not when the server only forks referees of plain
-#: trials (``TOPOBENCH_PRELOAD_KERNELS=0``, see :func:`~topobench.harness.isolation._context`)
-KERNELS = os.environ.pop("TOPOBENCH_PRELOAD_KERNELS", "1") != "0"
 
 
 def _warm() -> None:
     from ..suites import builtin_suite_names, load_builtin_suite
+    from .kernels import warm
 
-    if KERNELS:
-        from .kernels import warm
-
-        warm()
-    else:  # what warm() restricts, with no trial run
-        from ..plugins import restrict_to_builtins
-
-        restrict_to_builtins()
+    warm()
     for name in builtin_suite_names():
         load_builtin_suite(name)
 
