@@ -162,3 +162,21 @@ def test_a_plugin_cannot_forge_another_plugins_stored_answer(site, tmp_path):
     assert stored.read_bytes() == before and not (cache / "planted.json").exists()
     after = probe(site, cache, "cachegood,cacheforger")
     assert after["ran"] == [] and after["strategies"] == both["strategies"]
+
+
+def test_the_key_ignores_the_callers_moment_but_not_the_environment_a_plugin_sees():
+    # pytest-xdist names each worker and run: were they in the key, every test worker (and every
+    # CI run) would ask every plugin again; any other variable may change what a plugin computes
+    from types import SimpleNamespace
+
+    from topobench.harness.discovery_cache import cache_key
+
+    dist = SimpleNamespace(name="topobench-randomwalk", version="0.1.0", content_hash="h")
+
+    def key(**env: str) -> str:
+        return cache_key("randomwalk", dist, "b", {"entries": []}, "bwrap", {"HOME": "/h", **env})
+
+    base = key()
+    assert key(PYTEST_XDIST_WORKER="gw3", PYTEST_XDIST_TESTRUNUID="abc", PYTEST_XDIST_WORKER_COUNT="4",
+               PYTEST_CURRENT_TEST="t", COLUMNS="80", PWD="/x") == base
+    assert key(TOPOBENCH_RANDOMWALK_MODE="other") != base and key(HOME="/elsewhere") != base

@@ -50,8 +50,10 @@ from ..paths import cache_home, write_whole
 
 CACHE_ENV = "TOPOBENCH_DISCOVERY_CACHE"
 OFF = frozenset({"0", "off", "no", "false"})
-#: variables that change with the caller's moment, not with what a plugin computes
-VOLATILE_ENV = frozenset({"PWD", "OLDPWD", "SHLVL", "_", "COLUMNS", "LINES", "PYTEST_CURRENT_TEST"})
+#: variables that change with the caller's moment, not with what a plugin computes (pytest-xdist
+#: names each worker and run: with them in the key, every test worker asked every plugin anew)
+VOLATILE_ENV = frozenset({"PWD", "OLDPWD", "SHLVL", "_", "COLUMNS", "LINES", "PYTEST_CURRENT_TEST",
+                          "PYTEST_XDIST_WORKER", "PYTEST_XDIST_TESTRUNUID", "PYTEST_XDIST_WORKER_COUNT"})
 MAX_FILES = 512  #: the oldest answers beyond this many are removed when one is stored
 MAX_BYTES = 16 * 2**20  #: a larger answer (a plugin's big suites) is not stored
 FORMAT = 1
