@@ -33,7 +33,6 @@ world.
 from __future__ import annotations
 
 import math
-
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 

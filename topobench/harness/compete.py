@@ -31,7 +31,7 @@ from ..competitions.validate import check_competition
 from ..errors import InfrastructureError, InfrastructureFailures, OptionError
 from ..paths import check_output_dir, check_output_file, same_file
 from .catalog import Catalog, CatalogEntries, referee_registry
-from .executors import check_executor, default_workers, run_tasks
+from .executors import FAIL_FAST, check_executor, default_workers, run_tasks
 from .referee import ContestantPool
 from .isolation import Limits
 from .plan import plan
@@ -229,20 +229,19 @@ def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, con
     other result is in, they are raised together as
     :class:`~topobench.errors.InfrastructureFailures`, which also says how many
     trials the executor never started because such failures persisted
-    (:data:`~topobench.harness.executors.FAIL_FAST` in a row)."""
+    (:data:`~topobench.harness.executors.FAIL_FAST` in a row: the only way a stream
+    ends before every task has come back)."""
     failed = 0
     unrun: list[InfrastructureError] = []
-    streak = seen = 0
+    seen = 0
     t0 = time.monotonic()
 
     def take(task: Task, outcome: dict[str, Any] | InfrastructureError) -> None:
-        nonlocal failed, streak, seen
+        nonlocal failed, seen
         seen += 1
         if isinstance(outcome, InfrastructureError):
             unrun.append(outcome)
-            streak += 1
             return
-        streak = 0
         store.append(record_of(task, outcome))
         failed += outcome["status"] in FAILED
 
@@ -264,5 +263,5 @@ def run_with_progress(todo: list[Task], store: ResultsStore, limits: Limits, con
                 eta = el / seen * (len(todo) - seen)
                 console.print(f"trials {seen}/{len(todo)} done, {failed} failed, {el:.0f} s elapsed, ETA {eta:.0f} s")
     if unrun:
-        raise InfrastructureFailures(unrun, not_started=len(todo) - seen, streak=streak)
+        raise InfrastructureFailures(unrun, not_started=len(todo) - seen, streak=FAIL_FAST)
     return failed

@@ -136,8 +136,7 @@ def plot(exp: Experiment, rows: list[dict[str, Any]], out: Path) -> Path | None:
             rs = sorted(rs, key=lambda r: xs_all.index(r[xk]))
             xs = [xs_all.index(r[xk]) for r in rs]
             if y == "solved":
-                cis = [r["ci"] or [r["solved"], r["solved"]] for r in rs]
-                err = [[r["solved"] - c[0] for r, c in zip(rs, cis)], [c[1] - r["solved"] for r, c in zip(rs, cis)]]
+                err = [[r["solved"] - r["ci"][0] for r in rs], [r["ci"][1] - r["solved"] for r in rs]]
                 ax.errorbar(xs, [r["solved"] for r in rs], yerr=err, marker="o", capsize=3, label=str(name))
             else:
                 ax.plot(xs, [r[y] if r.get(y) is not None else float("nan") for r in rs], marker="o",
