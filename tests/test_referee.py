@@ -425,6 +425,34 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     assert by_entry["lbe"]["distribution"] == "topobench"
 
 
+def test_a_plugin_that_kills_itself_every_trial_cannot_stop_the_run_early(tmp_path, site):
+    # a run stops starting trials after FAIL_FAST infrastructure failures in a row; a contestant
+    # that takes its own process group down is the trial's failure, never infrastructure, so an
+    # entry killing every one of its trials, one after another, leaves the competition complete
+    from topobench.harness.executors import FAIL_FAST
+
+    repeats = -(-(FAIL_FAST + 1) // 3)  # 3 worlds, enough seeds for more than FAIL_FAST trials
+    trials = 3 * repeats
+    comp = tmp_path / "c.json"
+    comp.write_text(json.dumps({"name": "killed", "version": "1", "description": "a killer", "seed": 5,
+                                "time_limit_s": 30, "memory_mb": 512, "tracks": [
+                                    {"name": "strategies", "suites": [{"suite": "ci-tiny", "worlds": 3, "repeats": repeats}],
+                                     "manager": "hma", "manager_options": {"n": 10}, "stop": "cover:2000",
+                                     "entries": ["killer", "lbe"]}]}))
+    res = tmp_path / "r.jsonl"
+    r = run_cli("compete", str(comp), "--results", str(res), "--out", str(tmp_path / "lb"), "--workers", "1",
+                env=_env(site))
+    assert r.code == 0, r.err
+    assert "stopped early" not in r.err
+    by_entry: dict[str, list[dict]] = {}
+    for rec in ResultsStore(res).values():
+        by_entry.setdefault(rec["entry"], []).append(rec["result"])
+    assert len(by_entry["killer"]) == trials and len(by_entry["lbe"]) == trials
+    assert all(x["status"] == "error" and "killed" in x["reason"] for x in by_entry["killer"])
+    assert {x["status"] for x in by_entry["lbe"]} == {"ok"}
+    assert (tmp_path / "lb" / "killed.json").is_file()
+
+
 CRASHES = {1: "exit", 2: "kill", 3: "hang", 4: "hog", 5: "fat", 6: "litter"}  # world -> how; the rest honest
 
 
