@@ -62,6 +62,7 @@ from numba import njit
 
 from ..errors import TopobenchError, TreeTooLargeError
 from .policy import KEEP_DST, KEEP_TOP_N, Policy
+from .prefetch import prefetch
 from .theta import TRACE, dispersion, dispersion_into
 
 STRIDE = 32
@@ -70,6 +71,7 @@ PENDING = -1
 ABSENT = -2
 FOLLOW, JOIN, NEW = 0, 1, 2
 CHUNK = 8  #: vertex records per chunk
+AHEAD = 8  #: parents between the stages of a prefetched chain (see :mod:`.prefetch`)
 PBITS = 32  #: vertices per word of a row's pending mask (``pmask``, uint32 words: 4 bytes a row per 32 vertices)
 H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
 
@@ -326,6 +328,15 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
     cov = wk[o + 2 * m * m : o + 3 * m * m].reshape((m, m))
     nb = 0
     for h in range(H):
+        if h + 3 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
+            prefetch(hdr, slot[h + 3 * AHEAD], 0)
+        if h + 2 * AHEAD < H:
+            r2 = slot[h + 2 * AHEAD]
+            prefetch(ctab, r2, hdr[r2, H_PV] >> 3)
+        if h + AHEAD < H:
+            r1 = slot[h + AHEAD]
+            v1 = hdr[r1, H_PV]
+            prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
         row = slot[h]
         v = hdr[row, H_PV]
         cv, ov = _rec(ctab, row, v, rs)
@@ -626,7 +637,7 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     slot = slots[cur]
     new_slot = slots[1 - cur]
     H = ip[IP_H]
-    b_par, b_kind, b_w, b_s = bi[0], bi[1], bi[2], bi[3]
+    b_par, b_kind, b_w, b_s, b_x = bi[0], bi[1], bi[2], bi[3], bi[5]
     b_theta, b_lam = bf[0], bf[2]
     busy, free, taken, c_b, c_w, c_s, order, take = scr[0], scr[1], scr[2], scr[3], scr[4], scr[5], scr[6], scr[7]
     rows = hdr.shape[0]
@@ -644,22 +655,34 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     out = 0
     copies = 0
     for i in range(nb):  # pass 3a: where each child goes; copies
+        if i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
+            b2 = order[i + 2 * AHEAD]
+            if take[b2] > 0 and b_kind[b2] == JOIN:
+                prefetch(hdr, slot[b_par[b2]], 0)
+        if i + AHEAD < nb:
+            b1 = order[i + AHEAD]
+            if take[b1] > 0 and b_kind[b1] == JOIN:
+                r1 = slot[b_par[b1]]
+                v1 = hdr[r1, H_PV]
+                prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
         b = order[i]
         k = take[b]
         if k == 0:
             continue
         h = b_par[b]
         src = slot[h]
-        v = hdr[src, H_PV]
-        cv, ov = _rec(ctab, src, v, rs)
-        dv = pool[cv, ov]
-        p = (hdr[src, H_PR] + r) % dv
         kind = b_kind[b]
         w_lo = b_w[b]
         w_hi = b_w[b] + 1
-        if kind == JOIN and b_w[b] < 0:
-            w_lo = 0
-            w_hi = hdr[src, H_NV]
+        v, dv, p = -1, 0, 0
+        if kind == JOIN:  # only a join reads the parent here: a follow or a new vertex is named by its block
+            v = hdr[src, H_PV]
+            cv, ov = _rec(ctab, src, v, rs)
+            dv = pool[cv, ov]
+            p = (hdr[src, H_PR] + r) % dv
+            if b_w[b] < 0:
+                w_lo = 0
+                w_hi = hdr[src, H_NV]
         w = w_lo - 1
         while w + 1 < w_hi:
             w += 1
@@ -717,13 +740,32 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                 k -= 1
     widest = 0
     for i in range(out):  # pass 3b: each child from its row's own (its parent's) contents
+        if i + 2 * AHEAD < out:  # the rows and chunks of the children ahead (see .prefetch)
+            prefetch(hdr, new_slot[i + 2 * AHEAD], 0)
+        if i + AHEAD < out and b_kind[c_b[i + AHEAD]] != FOLLOW:
+            h1 = new_slot[i + AHEAD]
+            v1 = hdr[h1, H_PV]
+            c1 = ctab[h1, v1 >> 3]
+            prefetch(pool, c1, (v1 & 7) * rs)
+            prefetch(cm, 0, c1)
+            prefetch(pmask, h1, v1 // PBITS)
+            if b_kind[c_b[i + AHEAD]] == JOIN:
+                w1 = c_w[i + AHEAD]
+                c1 = ctab[h1, w1 >> 3]
+                prefetch(pool, c1, (w1 & 7) * rs)
+                prefetch(cm, 0, c1)
+                prefetch(pmask, h1, w1 // PBITS)
+            n1 = ip[IP_NFREE] - 1 - AHEAD  # a chunk the children ahead may be given (the stack's top)
+            if n1 >= 0:
+                prefetch(pool, cm[1, n1], 0)
+                prefetch(cm, 0, cm[1, n1])
         h = new_slot[i]
         b = c_b[i]
         kind = b_kind[b]
         w = c_w[i]
         s = c_s[i]
-        v = hdr[h, H_PV]
         if kind != FOLLOW:
+            v = hdr[h, H_PV]
             cv = _own(pool, ctab, cm, ip, h, v >> 3)
             ov = (v & 7) * rs
             dv = pool[cv, ov]
@@ -768,8 +810,8 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                 hdr[h, H_TPD + d] -= 1
         hdr[h, H_PV] = w
         hdr[h, H_PR] = s
-        if hdr[h, H_NV] > widest:
-            widest = hdr[h, H_NV]
+        if b_x[b] > widest:  # the block's vertex count is its children's
+            widest = b_x[b]
         if use_feat:
             _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], hdr[h, H_NV], kind == NEW, cnt, fsum, fout,
                              lam, plam, theta)
