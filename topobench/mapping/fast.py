@@ -72,6 +72,7 @@ ABSENT = -2
 FOLLOW, JOIN, NEW = 0, 1, 2
 CHUNK = 8  #: vertex records per chunk
 AHEAD = 8  #: parents between the stages of a prefetched chain (see :mod:`.prefetch`)
+FAR = 4096  #: levels of fewer parents are read from cache: prefetching them only costs instructions
 PBITS = 32  #: vertices per word of a row's pending mask (``pmask``, uint32 words: 4 bytes a row per 32 vertices)
 H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
 
@@ -79,8 +80,13 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
 (IP_R, IP_D, IP_MULTI, IP_FEAT, IP_KEEP, IP_N, IP_DSTHELD, IP_CAP, IP_NORM, IP_H, IP_CUR, IP_NFREE,
  IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED,
  # the layout of the store's and the blocks' buffers (see :func:`_store_shapes`, :func:`_block_shapes`)
- IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH) = range(30)
-IP_SIZE = 30
+ IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH,
+ IP_OVERSIZED) = range(31)
+IP_SIZE = 31
+#: steps in a row a store must hold far more rows or chunks than its set before it is compacted: a top-N
+#: set swings between N and a tenth of it within a few steps, and compacting at each dip (and growing back
+#: at each rise) was a fifth of the engine's time at N = 1000
+OVERSIZED_STEPS = 64
 FP_W1, FP_W2, FP_OMEGA, FP_GAMMA, FP_C = range(5)  #: ``fp``: the policy's real settings
 FP_SIZE = 5
 # what a kernel call returns
@@ -327,16 +333,32 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
     Su = wk[o + m * m : o + 2 * m * m].reshape((m, m))
     cov = wk[o + 2 * m * m : o + 3 * m * m].reshape((m, m))
     nb = 0
+    far = H >= FAR
     for h in range(H):
-        if h + 3 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
+        if far and h + 3 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
             prefetch(hdr, slot[h + 3 * AHEAD], 0)
-        if h + 2 * AHEAD < H:
+        if far and h + 2 * AHEAD < H:
             r2 = slot[h + 2 * AHEAD]
             prefetch(ctab, r2, hdr[r2, H_PV] >> 3)
-        if h + AHEAD < H:
+        if far and h + AHEAD < H:
             r1 = slot[h + AHEAD]
             v1 = hdr[r1, H_PV]
             prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
+        if far and h + AHEAD // 2 < H:  # the vertices the robot's port leads to, or its neighbours
+            r1 = slot[h + AHEAD // 2]
+            v1 = hdr[r1, H_PV]
+            c1, o1 = _rec(ctab, r1, v1, rs)
+            d1 = pool[c1, o1]
+            e1 = pool[c1, o1 + 1 + (hdr[r1, H_PR] + r) % d1]
+            if e1 >= 0:
+                u1 = e1 // STRIDE
+                prefetch(pool, ctab[r1, u1 >> 3], (u1 & 7) * rs)
+            elif not use_feat:
+                for q in range(d1):
+                    e1 = pool[c1, o1 + 1 + q]
+                    if e1 >= 0:
+                        u1 = e1 // STRIDE
+                        prefetch(pool, ctab[r1, u1 >> 3], (u1 & 7) * rs)
         row = slot[h]
         v = hdr[row, H_PV]
         cv, ov = _rec(ctab, row, v, rs)
@@ -654,17 +676,27 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     taken[:H] = 0
     out = 0
     copies = 0
+    far = H >= FAR
     for i in range(nb):  # pass 3a: where each child goes; copies
-        if i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
+        if far and i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
             b2 = order[i + 2 * AHEAD]
             if take[b2] > 0 and b_kind[b2] == JOIN:
-                prefetch(hdr, slot[b_par[b2]], 0)
-        if i + AHEAD < nb:
+                r2 = slot[b_par[b2]]
+                prefetch(hdr, r2, 0)
+                prefetch(ctab, r2, 0)
+                prefetch(ctab, r2, ctab.shape[1] - 1)
+        if far and i + AHEAD < nb:
             b1 = order[i + AHEAD]
-            if take[b1] > 0 and b_kind[b1] == JOIN:
+            if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the counts a copy raises, the targets' records
                 r1 = slot[b_par[b1]]
                 v1 = hdr[r1, H_PV]
                 prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
+                for q in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
+                    c1 = ctab[r1, q]
+                    prefetch(cm, 0, c1)
+                    if (pmask[r1, q >> 2] >> ((q & 3) * CHUNK)) & 0xFF:
+                        prefetch(pool, c1, 0)
+                        prefetch(pool, c1, pool.shape[1] - 1)
         b = order[i]
         k = take[b]
         if k == 0:
@@ -740,24 +772,27 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                 k -= 1
     widest = 0
     for i in range(out):  # pass 3b: each child from its row's own (its parent's) contents
-        if i + 2 * AHEAD < out:  # the rows and chunks of the children ahead (see .prefetch)
+        if far and i + 2 * AHEAD < out:  # the rows and chunks of the children ahead (see .prefetch)
             prefetch(hdr, new_slot[i + 2 * AHEAD], 0)
-        if i + AHEAD < out and b_kind[c_b[i + AHEAD]] != FOLLOW:
+        if far and i + AHEAD < out and b_kind[c_b[i + AHEAD]] != FOLLOW:
             h1 = new_slot[i + AHEAD]
             v1 = hdr[h1, H_PV]
             c1 = ctab[h1, v1 >> 3]
-            prefetch(pool, c1, (v1 & 7) * rs)
+            prefetch(pool, c1, 0)  # the whole chunk: a shared one is copied
+            prefetch(pool, c1, pool.shape[1] - 1)
             prefetch(cm, 0, c1)
             prefetch(pmask, h1, v1 // PBITS)
             if b_kind[c_b[i + AHEAD]] == JOIN:
                 w1 = c_w[i + AHEAD]
                 c1 = ctab[h1, w1 >> 3]
-                prefetch(pool, c1, (w1 & 7) * rs)
+                prefetch(pool, c1, 0)
+                prefetch(pool, c1, pool.shape[1] - 1)
                 prefetch(cm, 0, c1)
                 prefetch(pmask, h1, w1 // PBITS)
             n1 = ip[IP_NFREE] - 1 - AHEAD  # a chunk the children ahead may be given (the stack's top)
             if n1 >= 0:
                 prefetch(pool, cm[1, n1], 0)
+                prefetch(pool, cm[1, n1], pool.shape[1] - 1)
                 prefetch(cm, 0, cm[1, n1])
         h = new_slot[i]
         b = c_b[i]
@@ -950,7 +985,14 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
         for b in range(nb):
             if take[b] > 0:
                 kept[bi[0, b]] = 1
+        far = H >= FAR
         for h in range(H):
+            if far and h + 2 * AHEAD < H and kept[h + 2 * AHEAD] == 0:  # the dropped rows ahead, then their chunks' counts
+                prefetch(hdr, slot[h + 2 * AHEAD], 0)
+            if far and h + AHEAD < H and kept[h + AHEAD] == 0:
+                r1 = slot[h + AHEAD]
+                for k in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
+                    prefetch(cm, 0, ctab[r1, k])
             if kept[h] == 0:
                 _release(ctab, cm, ip, slot[h], hdr[slot[h], H_NV])
     total, nb = ip[IP_TOTAL], ip[IP_NB]
@@ -963,7 +1005,12 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
-    if vcap > 2 * width or hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+    if hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+        ip[IP_OVERSIZED] += 1
+    else:
+        ip[IP_OVERSIZED] = 0
+    if vcap > 2 * width or ip[IP_OVERSIZED] >= OVERSIZED_STEPS:
+        ip[IP_OVERSIZED] = 0
         return COMPACT
     return DONE
 
@@ -1215,8 +1262,8 @@ class FastEngine:
         if status == WIDEN:
             need_v = int(ip[IP_WIDEST]) + 1
             vcap = st.vcap
-            if need_v > vcap:  # wider by an eighth: models grow a vertex at a time
-                vcap = max(_round_up(vcap + vcap // 8), _round_up(need_v + 4))
+            if need_v > vcap:  # wider by a quarter: models grow a vertex at a time (a width costs a row
+                vcap = max(_round_up(vcap + vcap // 4), _round_up(need_v + 4))  # 5 bits a vertex)
             dcap = max(st.dcap, degree)
             if vcap != st.vcap or dcap != st.dcap:
                 self._resize(st.rows, vcap, dcap, compact=False)
