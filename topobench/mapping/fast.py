@@ -676,6 +676,7 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     taken[:H] = 0
     out = 0
     copies = 0
+    widest = 0
     far = H >= FAR
     for i in range(nb):  # pass 3a: where each child goes; copies
         if far and i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
@@ -704,6 +705,18 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
         h = b_par[b]
         src = slot[h]
         kind = b_kind[b]
+        if b_x[b] > widest:  # the block's vertex count is its children's
+            widest = b_x[b]
+        if kind == FOLLOW:  # its parent's one child: written now, in the parent's row, that no copy reads
+            hdr[src, H_PV] = b_w[b]
+            hdr[src, H_PR] = b_s[b]
+            if use_feat:
+                _assign_features(src, b_w[b], f, b_theta[b], b_lam[b], b_pair[b], hdr[src, H_NV], False, cnt, fsum,
+                                 fout, lam, plam, theta)
+            new_slot[out] = src
+            c_b[out] = -1
+            out += 1
+            continue
         w_lo = b_w[b]
         w_hi = b_w[b] + 1
         v, dv, p = -1, 0, 0
@@ -770,11 +783,10 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                 c_s[out] = s
                 out += 1
                 k -= 1
-    widest = 0
-    for i in range(out):  # pass 3b: each child from its row's own (its parent's) contents
-        if far and i + 2 * AHEAD < out:  # the rows and chunks of the children ahead (see .prefetch)
-            prefetch(hdr, new_slot[i + 2 * AHEAD], 0)
-        if far and i + AHEAD < out and b_kind[c_b[i + AHEAD]] != FOLLOW:
+    for i in range(out):  # pass 3b: each join or new vertex from its row's own (its parent's) contents
+        if far and i + 2 * AHEAD < out and c_b[i + 2 * AHEAD] >= 0:  # the rows and chunks of the children ahead
+            prefetch(hdr, new_slot[i + 2 * AHEAD], 0)  # (see .prefetch)
+        if far and i + AHEAD < out and c_b[i + AHEAD] >= 0:
             h1 = new_slot[i + AHEAD]
             v1 = hdr[h1, H_PV]
             c1 = ctab[h1, v1 >> 3]
@@ -794,59 +806,58 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
                 prefetch(pool, cm[1, n1], 0)
                 prefetch(pool, cm[1, n1], pool.shape[1] - 1)
                 prefetch(cm, 0, cm[1, n1])
-        h = new_slot[i]
         b = c_b[i]
+        if b < 0:  # a follow, written in pass 3a
+            continue
+        h = new_slot[i]
         kind = b_kind[b]
         w = c_w[i]
         s = c_s[i]
-        if kind != FOLLOW:
-            v = hdr[h, H_PV]
-            cv = _own(pool, ctab, cm, ip, h, v >> 3)
-            ov = (v & 7) * rs
-            dv = pool[cv, ov]
-            p = (hdr[h, H_PR] + r) % dv
-            if kind == NEW:
-                x = hdr[h, H_NV]
-                if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
-                    ip[IP_NFREE] -= 1
-                    cx = cm[1, ip[IP_NFREE]]
-                    cm[0, cx] = 1
-                    ctab[h, x >> 3] = cx
-                else:
-                    cx = _own(pool, ctab, cm, ip, h, x >> 3)
-                ox = (x & 7) * rs
-                pool[cx, ox] = d
-                pool[cx, ox + 1] = v * STRIDE + p
-                for q in range(1, d):
-                    pool[cx, ox + 1 + q] = PENDING
-                for q in range(d, rs - 1):
-                    pool[cx, ox + 1 + q] = ABSENT
-                pool[cv, ov + 1 + p] = x * STRIDE
-                _mark(pool, pmask, h, cx, x, rs)
-                _mark(pool, pmask, h, cv, v, rs)
-                hdr[h, H_NV] = x + 1
-                hdr[h, H_NP] += d - 2
-                hdr[h, H_TPD + dv] -= 1
-                hdr[h, H_TPD + d] += d - 1
-                w = x
-                s = 0
-                if use_feat:
-                    cnt[h, x] = 0
-                    fsum[h, x] = 0.0
-                    fout[h, x] = 0.0
+        v = hdr[h, H_PV]
+        cv = _own(pool, ctab, cm, ip, h, v >> 3)
+        ov = (v & 7) * rs
+        dv = pool[cv, ov]
+        p = (hdr[h, H_PR] + r) % dv
+        if kind == NEW:
+            x = hdr[h, H_NV]
+            if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
+                ip[IP_NFREE] -= 1
+                cx = cm[1, ip[IP_NFREE]]
+                cm[0, cx] = 1
+                ctab[h, x >> 3] = cx
             else:
-                cw = _own(pool, ctab, cm, ip, h, w >> 3)
-                pool[cv, ov + 1 + p] = w * STRIDE + s
-                pool[cw, (w & 7) * rs + 1 + s] = v * STRIDE + p
-                _mark(pool, pmask, h, cv, v, rs)
-                _mark(pool, pmask, h, cw, w, rs)
-                hdr[h, H_NP] -= 2
-                hdr[h, H_TPD + dv] -= 1
-                hdr[h, H_TPD + d] -= 1
+                cx = _own(pool, ctab, cm, ip, h, x >> 3)
+            ox = (x & 7) * rs
+            pool[cx, ox] = d
+            pool[cx, ox + 1] = v * STRIDE + p
+            for q in range(1, d):
+                pool[cx, ox + 1 + q] = PENDING
+            for q in range(d, rs - 1):
+                pool[cx, ox + 1 + q] = ABSENT
+            pool[cv, ov + 1 + p] = x * STRIDE
+            _mark(pool, pmask, h, cx, x, rs)
+            _mark(pool, pmask, h, cv, v, rs)
+            hdr[h, H_NV] = x + 1
+            hdr[h, H_NP] += d - 2
+            hdr[h, H_TPD + dv] -= 1
+            hdr[h, H_TPD + d] += d - 1
+            w = x
+            s = 0
+            if use_feat:
+                cnt[h, x] = 0
+                fsum[h, x] = 0.0
+                fout[h, x] = 0.0
+        else:
+            cw = _own(pool, ctab, cm, ip, h, w >> 3)
+            pool[cv, ov + 1 + p] = w * STRIDE + s
+            pool[cw, (w & 7) * rs + 1 + s] = v * STRIDE + p
+            _mark(pool, pmask, h, cv, v, rs)
+            _mark(pool, pmask, h, cw, w, rs)
+            hdr[h, H_NP] -= 2
+            hdr[h, H_TPD + dv] -= 1
+            hdr[h, H_TPD + d] -= 1
         hdr[h, H_PV] = w
         hdr[h, H_PR] = s
-        if b_x[b] > widest:  # the block's vertex count is its children's
-            widest = b_x[b]
         if use_feat:
             _assign_features(h, w, f, b_theta[b], b_lam[b], b_pair[b], hdr[h, H_NV], kind == NEW, cnt, fsum, fout,
                              lam, plam, theta)
