@@ -143,13 +143,14 @@ def replay_with(cls: type, policy: Policy, log: ObservationLog) -> tuple[float, 
 
 
 def ratio_line(label: str, old: type, new: type, policy: Policy, log: ObservationLog, goal: str,
-               repeats: int = 3) -> float:
+               repeats: int = 5) -> float:
     replay_with(old, Policy(n=4, use_features=policy.use_features), log)  # warm: compiled or cached kernels
     to, eo, _, _ = replay_with(old, policy, log)
     tn, en, _, _ = replay_with(new, policy, log)
     assert eo.export() == en.export(), f"{label}: the engines disagree"
-    to = min([to, *(replay_with(old, policy, log)[0] for _ in range(repeats - 1))])  # the least disturbed run
-    tn = min([tn, *(replay_with(new, policy, log)[0] for _ in range(repeats - 1))])  # (a list: repeats may be 1)
+    for _ in range(repeats - 1):  # interleaved, so a burst of load on the shared cores meets both engines
+        to = min(to, replay_with(old, policy, log)[0])  # the least disturbed run of each
+        tn = min(tn, replay_with(new, policy, log)[0])
     print(f"{label}: baseline {to:.3f} s, new {tn:.3f} s CPU, best of {repeats}: {to / tn:.1f}x ({goal})")
     return to / tn
 

@@ -83,9 +83,10 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
  IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH,
  IP_OVERSIZED) = range(31)
 IP_SIZE = 31
-#: steps in a row a store must hold far more rows or chunks than its set before it is compacted: a top-N
-#: set swings between N and a tenth of it within a few steps, and compacting at each dip (and growing back
-#: at each rise) was a fifth of the engine's time at N = 1000
+#: steps in a row a store must be far larger than its set (rows, chunks or width) before it is compacted: a
+#: top-N set swings between N and a tenth of it, and its widest model between 300 vertices and 90, within a
+#: few steps, and compacting at each dip (and growing back at each rise) was a fifth of the engine's time at
+#: N = 1000
 OVERSIZED_STEPS = 64
 FP_W1, FP_W2, FP_OMEGA, FP_GAMMA, FP_C = range(5)  #: ``fp``: the policy's real settings
 FP_SIZE = 5
@@ -1016,11 +1017,11 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
-    if hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+    if vcap > 2 * width or hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
         ip[IP_OVERSIZED] += 1
     else:
         ip[IP_OVERSIZED] = 0
-    if vcap > 2 * width or ip[IP_OVERSIZED] >= OVERSIZED_STEPS:
+    if ip[IP_OVERSIZED] >= OVERSIZED_STEPS:
         ip[IP_OVERSIZED] = 0
         return COMPACT
     return DONE
