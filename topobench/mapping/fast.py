@@ -1072,7 +1072,9 @@ class Store:
     :data:`CHUNK`) of degree up to ``dcap``, ``chunks`` chunks.
     """
 
-    def __init__(self, rows: int, vcap: int, dcap: int, m: int, chunks: int) -> None:
+    def __init__(self, rows: int, vcap: int, dcap: int, m: int, chunks: int, sf: np.ndarray | None = None) -> None:
+        """``sf``: the feature statistics' buffer of a store of the same rows, width and ``m``, taken over as
+        it is (a store that grows only chunks or degrees need not copy tens of megabytes of pair dispersions)."""
         self.vcap, self.dcap, self.m = vcap, dcap, m
         pdt = np.int16 if vcap * STRIDE < np.iinfo(np.int16).max else np.int32
         self.pmask = np.zeros((rows, _words(vcap)), np.uint32)
@@ -1082,14 +1084,17 @@ class Store:
         sh64, sh32, shf = _store_shapes(ip)
         self.s64 = np.zeros(IP_SIZE + sum(_count(s) for s in sh64), np.int64)
         self.s32 = np.zeros(sum(_count(s) for s in sh32), np.int32)
-        self.sf = np.zeros(sum(_count(s) for s in shf))
+        size = sum(_count(s) for s in shf)
+        assert sf is None or sf.shape == (size,), "a features buffer of another layout"
+        self.sf = np.zeros(size) if sf is None else sf
         self.s64[:IP_SIZE] = ip
         #: ``ip``: the engine's state (held count, current slots, free chunks...) and the layout
         (self.ip, self.slots, self.hdr, self.ctab, self.cm, self.cnt, self.fsum, self.fout, self.lam, self.plam,
          self.theta) = _store_views(self.s64, self.s32, self.sf)
         # per vertex ``lam``: dispersion, two smallest pair dispersions, the argmin
         self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
-        self.theta[:] = 1.0
+        if sf is None:
+            self.theta[:] = 1.0
         self._count_bytes()
 
     @property
@@ -1131,10 +1136,12 @@ class Store:
         n = len(held) if compact else self.rows
         src = held if compact else slice(None)
         ov, od = min(self.vcap, vcap), self.dcap
+        same_rows = not compact and rows == self.rows and vcap == self.vcap  # the features' buffer taken over
+        sf = self.sf if same_rows else None
         if compact or dcap != od:
             live = np.flatnonzero(self.cm[0] > 0) if compact else np.arange(self.chunks)
             chunks = max(chunks or 0, len(live)) if compact else max(chunks or self.chunks, self.chunks)
-            new = Store(rows, vcap, dcap, self.m, chunks)
+            new = Store(rows, vcap, dcap, self.m, chunks, sf)
             renumber = np.zeros(self.chunks, np.int32)
             renumber[live] = np.arange(len(live), dtype=np.int32)
             new.ctab[:n, : ov // CHUNK] = renumber[self.ctab[src, : ov // CHUNK]]
@@ -1145,7 +1152,7 @@ class Store:
             free = np.flatnonzero(new.cm[0] == 0)[::-1]
         else:  # growth in place: every row and chunk where it was, the new chunks free
             chunks = max(chunks or self.chunks, self.chunks)
-            new = Store(rows, vcap, dcap, self.m, chunks)
+            new = Store(rows, vcap, dcap, self.m, chunks, sf)
             new.ctab[:n, : ov // CHUNK] = self.ctab[:, : ov // CHUNK]
             new.pool[: self.chunks] = self.pool
             new.cm[0, : self.chunks] = self.cm[0]
@@ -1155,6 +1162,7 @@ class Store:
         new.cm[1, : len(free)] = free
         if self.m:
             new.cnt[:n, :ov] = self.cnt[src, :ov]
+        if self.m and sf is None:
             new.fsum[:n, :ov] = self.fsum[src, :ov]
             new.fout[:n, :ov] = self.fout[src, :ov]
             new.lam[:n, :, :ov] = self.lam[src, :, :ov]
@@ -1242,6 +1250,7 @@ class FastEngine:
         ip[IP_H], ip[IP_NFREE], ip[IP_WIDEST] = 1, st.chunks - 1, 1
         st.cm[1, : st.chunks - 1] = np.arange(st.chunks - 1, 0, -1)  # chunk 0 is the root's
         self._ip = ip
+        self._ipv = memoryview(ip)  #: ``ip`` read and written item by item from Python: ~3x a numpy item
         self._args: tuple[np.ndarray, ...] = ()
         #: the largest the store has been (it changes size only when it is replaced)
         self.peak_nbytes = st.nbytes()
@@ -1281,7 +1290,10 @@ class FastEngine:
                 self._resize(st.rows, vcap, dcap, compact=False)
         elif status == ROOM:
             total = int(ip[IP_TOTAL])
-            rows = max(total, st.rows + st.rows // 8) if total > st.rows else st.rows
+            rows = st.rows
+            if total > rows:  # a top-N set never needs more than N rows: there, doubled (few resizes as it fills)
+                top = self.policy.keep == KEEP_TOP_N
+                rows = max(total, min(self.policy.n, 2 * rows) if top else rows + rows // 8)
             chunks, need, nfree = st.chunks, int(ip[IP_NEED]), int(ip[IP_NFREE])
             if need > nfree:
                 chunks = max(chunks + chunks // 4, chunks + need - nfree)
@@ -1311,6 +1323,7 @@ class FastEngine:
         self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
         self.peak_nbytes = max(self.peak_nbytes, self.store.nbytes())
         ip = self._ip = self.store.ip  # the state carried over, the new store's layout kept
+        self._ipv = memoryview(ip)
         layout = ip[IP_ROWS : IP_M + 1].copy()
         ip[:] = old
         ip[IP_ROWS : IP_M + 1] = layout
@@ -1343,16 +1356,16 @@ class FastEngine:
     def step(self, r: int, d: int, f: np.ndarray | None) -> int:
         if d > MAX_DEGREE:
             self._check_degree(d)
-        ip = self._ip
-        ip[IP_R] = r
-        ip[IP_D] = d
+        ipv = self._ipv
+        ipv[IP_R] = r
+        ipv[IP_D] = d
         if f is None or not self.store.m:  # the common case, without building the arguments again
             status = _step(*self._step_args)
             if status != DONE:
                 self._run(_step, self._no_features, degree=d, status=status)
         else:
             self._run(_step, np.asarray(f, dtype=float), degree=d)
-        return int(self._ip[IP_NCAND])  # (the store, and with it ip, may have been replaced)
+        return self._ipv[IP_NCAND]  # (the store, and with it ip, may have been replaced)
 
     def replay(self, actions: list[int], degrees: list[int], features: np.ndarray | None
                ) -> tuple[list[int], list[int], list[int]]:
@@ -1380,7 +1393,7 @@ class FastEngine:
         return sizes.tolist(), cands.tolist(), pruned.tolist()
 
     def __len__(self) -> int:
-        return int(self._ip[IP_H])
+        return self._ipv[IP_H]
 
     def nbytes(self) -> int:
         return self.store.nbytes()
