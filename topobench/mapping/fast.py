@@ -1017,7 +1017,8 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
-    if vcap > 2 * width or hdr.shape[0] > 4 * max(total, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+    rows_held = total if ip[IP_KEEP] != KEEP_TOP_N else ip[IP_N]  # a top-N store keeps its rows (at most N)
+    if vcap > 2 * width or hdr.shape[0] > 4 * max(rows_held, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
         ip[IP_OVERSIZED] += 1
     else:
         ip[IP_OVERSIZED] = 0
@@ -1299,16 +1300,20 @@ class FastEngine:
                 chunks = max(chunks + chunks // 4, chunks + need - nfree)
             self._resize(rows, st.vcap, st.dcap, compact=False, chunks=chunks)
         elif status == COMPACT:
-            # Give memory back when the held set is far smaller than the store:
-            # rows (fewer than a quarter are held), width (the widest held model
-            # fills less than half a row) or chunks (fewer than a quarter live),
-            # so memory follows the models held as the set changes; the margins
-            # keep a set whose size swings from step to step (top-N levels often
-            # do) from being copied back and forth.
+            # Give memory back when the held set has been far smaller than the
+            # store for OVERSIZED_STEPS steps: rows (fewer than a quarter are
+            # held), width (the widest held model fills less than half a row) or
+            # chunks (fewer than a quarter live), so memory follows the models
+            # held as the set changes; the margins and the delay keep a set whose
+            # size swings from step to step (top-N levels do) from being copied
+            # back and forth.  A top-N store keeps its rows, at most N: its set
+            # collapses and fills again within tens of steps, and with features a
+            # row is kilobytes of pair dispersions to copy each time it regrows.
             width = _round_up(int(ip[IP_WIDEST]) + 5)
             vcap = width if st.vcap > 2 * width else st.vcap
             live = st.chunks - int(ip[IP_NFREE])
-            self._resize(max(H + H // 4, 1), vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
+            rows = st.rows if self.policy.keep == KEEP_TOP_N else max(H + H // 4, 1)
+            self._resize(rows, vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
         st = self.store
         use_feat = bool(st.m)
         maxb = H * ((st.vcap + 1) if use_feat else 2)
