@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from topobench.mapping.fast import FastEngine
+from topobench.mapping.fast import COMPACT, FAR, FastEngine
 from topobench.mapping.policy import KEEP_ALL, Policy
 from topobench.mapping.reference import ReferenceEngine
 from topobench.worlds.generators import generate
@@ -312,3 +312,67 @@ def test_a_manager_run_on_a_whole_log_equals_the_online_run(seed, n, steps, reco
         assert getattr(offline, field) == getattr(online, field), field
     assert offline.ranked() == online.ranked()
     assert offline.peak_bytes >= online.peak_bytes > 0
+
+
+def test_levels_past_far_are_prefetched_and_answer_as_the_reference_engine():
+    """At N = 6 000 on a dense 20-node world the levels pass FAR parents, where
+    scoring, releasing and materialising prefetch the rows and chunks of the
+    parents ahead (reads of other rows' headers and chunk tables): the ranked
+    set still equals the reference engine's, and the chunk counts stay exact."""
+    world = generate("delaunay", 2, n=20, ratio=2.0)
+    _, obs, acts = random_log(world, 30, 2)
+    pol = Policy(n=6000)
+    fast, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
+    widest_level = 0
+    for a, o in zip(acts, obs[1:]):
+        widest_level = max(widest_level, len(fast))
+        fast.step(a, o.degree, None)
+        ref.step(a, o.degree, None)
+    assert widest_level >= FAR and len(fast) == 6000
+    assert fast.export() == ref.export()
+    _check_chunks(fast)
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.sampled_from([3, 40, 300]), sigma=st.sampled_from([None, 1.0]))
+def test_a_top_n_store_grows_to_at_most_n_rows(seed, n, sigma):
+    """A top-N store's rows double as its set fills, never past N (a top-N set
+    never needs more), and are not given back along the way."""
+    world = generate("delaunay", seed, n=15, ratio=1.6)
+    _, obs, acts = random_log(world, 60, seed, sigma=sigma)
+    use = sigma is not None
+
+    def feats(o):
+        return np.asarray(o.features, dtype=float) if use else None
+
+    eng = FastEngine(Policy(n=n, use_features=use, omega=2.0), obs[0].degree, feats(obs[0]))
+    rows = [eng.store.rows]
+    for a, o in zip(acts, obs[1:]):
+        if len(eng) == 0:
+            break
+        eng.step(a, o.degree, feats(o))
+        rows.append(eng.store.rows)
+    assert max(rows) <= n and rows == sorted(rows)
+
+
+def test_compaction_keeps_a_top_n_stores_rows_and_shrinks_a_full_trees():
+    """Compacting a store whose set is far smaller than its rows (here features
+    prune a set of three to one): a top-N store keeps its rows (its set fills
+    again within tens of steps, and with features a regrown row is a copy of
+    every pair dispersion), a full tree's store shrinks to its set and a
+    quarter; neither changes an answer."""
+    world = generate("delaunay", 2, n=12, ratio=1.4)
+    _, obs, acts = random_log(world, 40, 2, sigma=1.0)
+    for policy, kept in ((Policy(n=64, use_features=True, omega=2.0), True),
+                         (Policy(keep=KEEP_ALL, use_features=True, omega=2.0), False)):
+        eng = FastEngine(policy, obs[0].degree, np.asarray(obs[0].features))
+        for a, o in zip(acts, obs[1:]):
+            eng.step(a, o.degree, np.asarray(o.features))
+            if 0 < len(eng) and len(eng) + len(eng) // 4 < eng.store.rows:
+                break
+        before, rows = eng.export(), eng.store.rows
+        assert 0 < len(eng) and len(eng) + len(eng) // 4 < rows  # the set shrank within the log
+        eng._room(COMPACT)
+        assert eng.export() == before
+        assert eng.store.rows == (rows if kept else len(eng) + len(eng) // 4)
+        _check_chunks(eng)
