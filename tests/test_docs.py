@@ -319,6 +319,7 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
     from topobench.competitions.validate import MAX_TRIALS
     from topobench.harness import catalog, executors, sandbox
     from topobench.intervals import clopper_pearson
+    from topobench.mapping import fast
     from topobench.mapping.managers import MAX_RECOVER_N, HMAOptions
     from topobench.protocols import FeatureSettings
     from topobench.stop import MAX_STEPS
@@ -442,6 +443,8 @@ def _claims() -> list[tuple[str, str, Callable[[], bool]]]:
             "len(set(tried)) == FAIL_FAST")),
         (readme, "8 per task on Dask", lambda: executors.DASK_BATCH == 8
          and ", 8 on Dask;" in inspect.signature(cli.compete).parameters["batch"].default.help),
+        (readme, "far smaller for 64 steps in a row", lambda: fast.OVERSIZED_STEPS == 64),
+        (readme, "Levels of 4 096 parents or more", lambda: fast.FAR == 4096),
         (readme, "wall time under 0.2.0, built in its own worktree",
          lambda: 'BASELINE_VERSION = "0.2.0"' in (ROOT / "benchmarks" / "compete.py").read_text()),
     ]

@@ -51,6 +51,14 @@ is three buffers (int64: the state ``ip`` and ``slots``; int32; float64) besides
 ``fp``), each array of the kernels a view of one by a layout kept in ``ip``
 (:func:`_store_shapes`, :func:`_block_shapes`) — since numba's argument
 checks cost ~85 ns per array: 19 arrays were 1.6 us of a 3.5 us step at N = 1.
+
+Levels of :data:`FAR` parents or more do not fit in cache (at N = 100 000 the
+store is tens of megabytes), and each parent is a chain of dependent reads:
+there the loops prefetch the rows and chunks of the parents a few iterations
+ahead (:mod:`.prefetch`), which halved the time at N = 100 000.  The store is
+grown geometrically, and compacted only once it has been far larger than its
+set for :data:`OVERSIZED_STEPS` steps in a row; a top-N store keeps its rows
+(never more than N).
 """
 
 from __future__ import annotations
@@ -646,13 +654,19 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     The first kept child of each parent takes over the parent's row in place (a
     follow, three in four kept children, is then two integers instead of a row
     copy); its other children are copies in rows that no parent of a kept child
-    uses, sharing the parent's chunks.  All copies are made first, then
-    every child row is changed from its own contents (a copy's are its
-    parent's; a parent is unchanged until its own child's turn), a shared chunk
-    made the row's own before it is written.  The caller has checked that the
-    store has a row per kept candidate and two free chunks for each.  Helpers
-    with many array arguments cost ~160 ns a call here (reference counts), so
-    the per-child work is written out in the loops or inlined.
+    uses, sharing the parent's chunks.  Pass 3a places every child and makes
+    the copies; a follow, its parent's only candidate, is written there at once
+    (no copy will read its parent's row).  Pass 3b then changes every other
+    child row from its own contents (a copy's are its parent's; a parent is
+    unchanged until its own child's turn), a shared chunk made the row's own
+    before it is written.  The caller has checked that the store has a row per
+    kept candidate and two free chunks for each.  Helpers with many array
+    arguments cost ~160 ns a call here (reference counts), so the per-child
+    work is written out in the loops or inlined.  From :data:`FAR` parents on,
+    both passes prefetch the rows and chunks of the children ahead.
+
+    Tried and slower (N = 20 000, 12.4 s against 10.6 s): one pass, parent by
+    parent, each parent's copies made and written while its row is in cache.
     """
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, planar = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_PLANAR] != 0
