@@ -23,6 +23,22 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
+The latest figures (2026-12-17, evening: prefetching levels of FAR parents or
+more, follows written in pass 3a, compaction delayed by OVERSIZED_STEPS, a
+top-N store's rows kept, features' buffer taken over on chunk growth), one full
+run at load ~1 with other work on the second core: 1. 9.1x (3.317 s -> 0.363
+s); 2. 72.6 s CPU, 69 MB; 3. 890 and 773 bytes; 4. 3.5 us (baseline 61.0); 5.
+5.6x (11.12 s -> 1.98 s) and 3.0x (94.20 s -> 31.76 s).  ``--only 1`` alone,
+twice: 7.9x and 8.0x (2.614 -> 0.330 s, 2.236 -> 0.278 s), then 8.0x (1.889 s
+-> 0.237 s) with the width's compaction delayed too.  Against this morning's
+tree (b67b067) in interleaved A/B runs of one process (min of runs, same
+log): N = 100 000 1.06x from the first prefetch stages alone and 48.8 s ->
+46.5 s with the rest; N = 1000 1.19x from the delayed compaction; features at
+N = 1000 (worlds 0 and 1) 11.39 s -> 9.48 s, then 10.01 s -> 9.22 s with a
+top-N store's rows kept.  So N = 1000 and features reach their goals only on
+a quiet machine and with little margin; N = 100 000 (about 46 s alone, 73 s
+beside other work) and the floor are still short.
+
 Measured on the 2 shared cores of the development machine, 2026-12-17,
 under load from other work: absolute CPU seconds come out 1.5-2x those of a
 quiet machine (the cores' caches are shared), the ratios, measured in one run,
