@@ -31,12 +31,13 @@ s); 2. 72.6 s CPU, 69 MB; 3. 890 and 773 bytes; 4. 3.5 us (baseline 61.0); 5.
 5.6x (11.12 s -> 1.98 s) and 3.0x (94.20 s -> 31.76 s).  ``--only 1`` alone,
 twice: 7.9x and 8.0x (2.614 -> 0.330 s, 2.236 -> 0.278 s), then 8.0x (1.889 s
 -> 0.237 s) with the width's compaction delayed too.  Against this morning's
-tree (b67b067) in interleaved A/B runs of one process (min of runs, same
-log): N = 100 000 1.06x from the first prefetch stages alone and 48.8 s ->
-46.5 s with the rest; N = 1000 1.19x from the delayed compaction; features at
+tree (b67b067) in A/B runs in one process (same log, interleaved, the least
+of the runs): N = 100 000 114.2 s -> 64.1 s (1.78x; an earlier pair, 95.6 s
+-> 55.1 s, was the first prefetch stages alone); N = 1000 1.19x from the
+delayed compaction; features at
 N = 1000 (worlds 0 and 1) 11.39 s -> 9.48 s, then 10.01 s -> 9.22 s with a
 top-N store's rows kept.  So N = 1000 and features reach their goals only on
-a quiet machine and with little margin; N = 100 000 (about 46 s alone, 73 s
+a quiet machine and with little margin; N = 100 000 (46-64 s alone, 73 s
 beside other work) and the floor are still short.
 
 Measured on the 2 shared cores of the development machine, 2026-12-17,
