@@ -1,0 +1,107 @@
+"""The fast engine at a past commit against the working tree's, in one process (CPU time).
+
+``benchmarks/engine.py`` measures against a frozen baseline; this compares two
+versions of ``topobench/mapping/fast.py`` close together, to tell whether one
+change helped.  Both are loaded as modules of the mapping package (their
+relative imports resolve to this tree's ``policy`` and ``theta``), replay the
+same log in turns, and the least CPU time of each is kept, so a burst of load
+on the shared cores meets both; their exports must be equal.  On the
+development machine the same command moved 20-40% within minutes while the
+ratio of one interleaved run moved a few percent.
+
+Run: ``python benchmarks/engine_ab.py REV [--n 1000] [--repeats 5] [--features WORLDS]``
+(``--n 1`` replays a 5 000-step walk round a cycle: the per-step floor;
+``--features 0,1`` the features log of ``paper-30-1.6`` worlds 0 and 1, as
+figure 5 of ``engine.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+import topobench.mapping as mapping_pkg
+from topobench.mapping.policy import Policy
+from topobench.protocols import Observation, ObservationLog
+
+from engine import walk
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def load(name: str, source: str, folder: Path) -> ModuleType:
+    """``source`` as the module ``topobench.mapping.NAME`` (its kernels compiled anew: no cache)."""
+    path = folder / f"{name}.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location(f"{mapping_pkg.__name__}.{name}", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def replay(mod: ModuleType, policy: Policy, log: ObservationLog) -> tuple[float, Any]:
+    use = policy.use_features
+    feats = [np.asarray(o.features, dtype=float) if use else None for o in log.observations]
+    eng = mod.FastEngine(policy, log.observations[0].degree, feats[0])
+    t0 = time.process_time()
+    for a, o, f in zip(log.actions, log.observations[1:], feats[1:]):
+        if len(eng) == 0:
+            break
+        eng.step(a, o.degree, f)
+    return time.process_time() - t0, eng
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("rev", help="the commit whose topobench/mapping/fast.py is A (B is the working tree's)")
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--features", default="", help="paper-30-1.6 worlds, e.g. 0,1: features on (sigma 16, m 4)")
+    args = ap.parse_args()
+    old = subprocess.run(["git", "-C", str(ROOT), "show", f"{args.rev}:topobench/mapping/fast.py"],
+                         capture_output=True, text=True)
+    if old.returncode != 0:
+        sys.exit(f"engine_ab: cannot read fast.py at {args.rev}: {old.stderr.strip()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        a = load("fast_a", old.stdout, Path(tmp))
+        b = load("fast_b", (ROOT / "topobench" / "mapping" / "fast.py").read_text(), Path(tmp))
+        if args.features:
+            logs = [walk(f"paper-30-1.6:{i}", int(i), {"sigma": 16.0, "m": 4}) for i in args.features.split(",")]
+            policy = Policy(n=args.n, use_features=True, omega=2.0)
+        elif args.n == 1:
+            logs = [ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)]
+            policy = Policy(n=1)
+        else:
+            logs = [walk("paper-50-1.2:3", 3)]
+            policy = Policy(n=args.n)
+        warm = Policy(n=4, use_features=policy.use_features, omega=policy.omega)
+        for mod in (a, b):
+            replay(mod, warm, logs[0])  # compiled before anything is timed
+        ta = tb = 0.0
+        for log in logs:
+            best_a = best_b = float("inf")
+            for _ in range(args.repeats):
+                t, ea = replay(a, policy, log)
+                best_a = min(best_a, t)
+                t, eb = replay(b, policy, log)
+                best_b = min(best_b, t)
+            assert ea.export() == eb.export(), "the two engines disagree"
+            ta += best_a
+            tb += best_b
+    print(f"N={args.n}{' features ' + args.features if args.features else ''}: {args.rev} {ta:.3f} s, "
+          f"working tree {tb:.3f} s CPU, least of {args.repeats} each: {ta / tb:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
