@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import textwrap
 import threading
 import time
@@ -457,15 +458,23 @@ time.sleep(60)
 @pytest.mark.parametrize("mode", MODES)
 def test_the_sandbox_dies_with_its_launcher(tmp_path: Path, mode: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """Nothing keeps running, and the scratch folder the dead launcher could
-    not remove goes at the next process's first launch (its lock is free)."""
+    not remove goes at the next process's first launch (its lock is free).
+    The launcher and this test use a temporary folder of their own: the first
+    launch of any other test's process sweeps the shared one, and in a
+    parallel run it could take the dead launcher's folder before this test
+    looked."""
     require(mode)
     token = f"sbx-{uuid.uuid4().hex}"
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
     launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, mode, token, str(tmp_path / "out")],
-                                stdout=subprocess.PIPE, text=True, start_new_session=True)
+                                stdout=subprocess.PIPE, text=True, start_new_session=True,
+                                env={**os.environ, "TMPDIR": str(tmp)})
     try:
         assert launcher.stdout is not None
         said, scratch = launcher.stdout.readline().split()
-        assert said == "launched" and Path(scratch).is_dir()
+        assert said == "launched" and Path(scratch).is_dir() and Path(scratch).parent == tmp
         assert pids_with(token, programs_only=True)
     finally:
         launcher.kill()
