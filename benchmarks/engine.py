@@ -139,6 +139,11 @@ def walk(world: str, seed: int, features: dict[str, Any] | None = None) -> Obser
     return record_walk(spec)
 
 
+def ring_log() -> ObservationLog:
+    """A 5 000-step walk round a cycle: one hypothesis all along at N = 1 (the per-step floor)."""
+    return ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)
+
+
 def replay_with(cls: type, policy: Policy, log: ObservationLog) -> tuple[float, Any, int, float]:
     """(CPU seconds, engine, peak store bytes, bytes per held hypothesis at that peak)."""
     use = policy.use_features
@@ -198,7 +203,7 @@ def main() -> None:
                   f"baseline {oper:.0f} bytes ({opeak / 2**20:.1f} MB) (goal <= 1200)")
 
     if 4 in only:
-        ring = ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)
+        ring = ring_log()
         floors = []
         for cls in (Old, FastEngine):
             replay_with(cls, Policy(n=1), ring)

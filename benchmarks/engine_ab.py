@@ -4,7 +4,7 @@
 versions of ``topobench/mapping/fast.py`` close together, to tell whether one
 change helped.  Both are loaded as modules of the mapping package (their
 relative imports resolve to this tree's ``policy`` and ``theta``), replay the
-same log in turns, and the least CPU time of each is kept, so a burst of load
+same log in turns (``engine.replay_with``), and the least CPU time of each is kept, so a burst of load
 on the shared cores meets both; their exports must be equal.  On the
 development machine the same command moved 20-40% within minutes while the
 ratio of one interleaved run moved a few percent.
@@ -22,18 +22,13 @@ import importlib.util
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from types import ModuleType
-from typing import Any
-
-import numpy as np
 
 import topobench.mapping as mapping_pkg
 from topobench.mapping.policy import Policy
-from topobench.protocols import Observation, ObservationLog
 
-from engine import walk
+from engine import replay_with, ring_log, walk
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,18 +43,6 @@ def load(name: str, source: str, folder: Path) -> ModuleType:
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
     return mod
-
-
-def replay(mod: ModuleType, policy: Policy, log: ObservationLog) -> tuple[float, Any]:
-    use = policy.use_features
-    feats = [np.asarray(o.features, dtype=float) if use else None for o in log.observations]
-    eng = mod.FastEngine(policy, log.observations[0].degree, feats[0])
-    t0 = time.process_time()
-    for a, o, f in zip(log.actions, log.observations[1:], feats[1:]):
-        if len(eng) == 0:
-            break
-        eng.step(a, o.degree, f)
-    return time.process_time() - t0, eng
 
 
 def main() -> None:
@@ -80,21 +63,21 @@ def main() -> None:
             logs = [walk(f"paper-30-1.6:{i}", int(i), {"sigma": 16.0, "m": 4}) for i in args.features.split(",")]
             policy = Policy(n=args.n, use_features=True, omega=2.0)
         elif args.n == 1:
-            logs = [ObservationLog(observations=[Observation(degree=2) for _ in range(5001)], actions=[1] * 5000)]
+            logs = [ring_log()]
             policy = Policy(n=1)
         else:
             logs = [walk("paper-50-1.2:3", 3)]
             policy = Policy(n=args.n)
         warm = Policy(n=4, use_features=policy.use_features, omega=policy.omega)
         for mod in (a, b):
-            replay(mod, warm, logs[0])  # compiled before anything is timed
+            replay_with(mod.FastEngine, warm, logs[0])  # compiled before anything is timed
         ta = tb = 0.0
         for log in logs:
             best_a = best_b = float("inf")
             for _ in range(args.repeats):
-                t, ea = replay(a, policy, log)
+                t, ea, _, _ = replay_with(a.FastEngine, policy, log)
                 best_a = min(best_a, t)
-                t, eb = replay(b, policy, log)
+                t, eb, _, _ = replay_with(b.FastEngine, policy, log)
                 best_b = min(best_b, t)
             assert ea.export() == eb.export(), "the two engines disagree"
             ta += best_a

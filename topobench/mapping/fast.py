@@ -55,7 +55,7 @@ checks cost ~85 ns per array: 19 arrays were 1.6 us of a 3.5 us step at N = 1.
 Levels of :data:`FAR` parents or more do not fit in cache (at N = 100 000 the
 store is tens of megabytes), and each parent is a chain of dependent reads:
 there the loops prefetch the rows and chunks of the parents a few iterations
-ahead (:mod:`.prefetch`), which halved the time at N = 100 000.  The store is
+ahead (:mod:`.prefetch`): at N = 100 000 a replay took 114 s of CPU without it, 64 s with it.  The store is
 grown geometrically, and compacted only once it has been far larger than its
 set for :data:`OVERSIZED_STEPS` steps in a row; a top-N store keeps its rows
 (never more than N).
@@ -1031,8 +1031,8 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
-    rows_held = total if ip[IP_KEEP] != KEEP_TOP_N else ip[IP_N]  # a top-N store keeps its rows (at most N)
-    if vcap > 2 * width or hdr.shape[0] > 4 * max(rows_held, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
+    rows_sized = total if ip[IP_KEEP] != KEEP_TOP_N else ip[IP_N]  # what the rows are for: a top-N store keeps N
+    if vcap > 2 * width or hdr.shape[0] > 4 * max(rows_sized, 64) or chunks > 4 * max(live + ip[IP_NEED], 256):
         ip[IP_OVERSIZED] += 1
     else:
         ip[IP_OVERSIZED] = 0
