@@ -69,6 +69,8 @@ import numpy as np
 from numba import njit
 
 from ..errors import TopobenchError, TreeTooLargeError
+from .carve import borrow, carve
+from .jit import entry_point
 from .policy import KEEP_DST, KEEP_TOP_N, Policy
 from .prefetch import prefetch
 from .theta import TRACE, dispersion, dispersion_into
@@ -333,14 +335,13 @@ def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, 
     vmax = ctab.shape[1] * CHUNK
     m = f.shape[0] if use_feat else 0
     np_ = vmax + 1 if use_feat else 0
-    newlam = wk[0:1]
-    newpair = wk[1 : 1 + np_]
-    o = 1 + np_
-    sw, su = wk[o : o + m], wk[o + m : o + 2 * m]
-    o += 2 * m
-    Sw = wk[o : o + m * m].reshape((m, m))
-    Su = wk[o + m * m : o + 2 * m * m].reshape((m, m))
-    cov = wk[o + 2 * m * m : o + 3 * m * m].reshape((m, m))
+    newlam, o = _cut(wk, 0, (1,))
+    newpair, o = _cut(wk, o, (np_,))
+    sw, o = _cut(wk, o, (m,))
+    su, o = _cut(wk, o, (m,))
+    Sw, o = _cut(wk, o, (m, m))
+    Su, o = _cut(wk, o, (m, m))
+    cov, _ = _cut(wk, o, (m, m))
     nb = 0
     far = H >= FAR
     for h in range(H):
@@ -905,30 +906,34 @@ def _store_shapes(ip):
 
 
 @njit(cache=True, inline="always")
+def _cut(buf, off, shape):
+    """The array of ``shape`` at item ``off`` of ``buf`` (a view, :func:`~.carve.carve`), and the item after it;
+    an ``IndexError`` if it would run past the buffer (the layout and the buffer disagree)."""
+    end = off + _size(shape)
+    if off < 0 or end > buf.shape[0]:
+        raise IndexError("an array of the fast engine's store runs past its buffer")
+    return carve(buf, off, shape), end
+
+
+@njit(cache=True, inline="always")
 def _store_views(s64, s32, sf):
     """``ip`` (the first :data:`IP_SIZE` of ``s64``) and the store's arrays as
     views of its three buffers.  Three buffers, not twelve arrays, because
     each array argument of a kernel call costs ~85 ns of numba's checks, a
-    quarter of a step at N = 1."""
-    ip = s64[:IP_SIZE]
+    quarter of a step at N = 1; the views are carved (:mod:`.carve`), ~1 ns
+    each where a slice and ``reshape`` were ~17."""
+    ip, o = _cut(s64, 0, (IP_SIZE,))
     sh64, sh32, shf = _store_shapes(ip)
-    slots = s64[IP_SIZE : IP_SIZE + _size(sh64[0])].reshape(sh64[0])
-    o1 = _size(sh32[0])
-    o2 = o1 + _size(sh32[1])
-    o3 = o2 + _size(sh32[2])
-    hdr = s32[:o1].reshape(sh32[0])
-    ctab = s32[o1:o2].reshape(sh32[1])
-    cm = s32[o2:o3].reshape(sh32[2])
-    cnt = s32[o3 : o3 + _size(sh32[3])].reshape(sh32[3])
-    q1 = _size(shf[0])
-    q2 = q1 + _size(shf[1])
-    q3 = q2 + _size(shf[2])
-    q4 = q3 + _size(shf[3])
-    fsum = sf[:q1].reshape(shf[0])
-    fout = sf[q1:q2].reshape(shf[1])
-    lam = sf[q2:q3].reshape(shf[2])
-    plam = sf[q3:q4].reshape(shf[3])
-    theta = sf[q4 : q4 + _size(shf[4])]
+    slots, _ = _cut(s64, o, sh64[0])
+    hdr, o = _cut(s32, 0, sh32[0])
+    ctab, o = _cut(s32, o, sh32[1])
+    cm, o = _cut(s32, o, sh32[2])
+    cnt, _ = _cut(s32, o, sh32[3])
+    fsum, o = _cut(sf, 0, shf[0])
+    fout, o = _cut(sf, o, shf[1])
+    lam, o = _cut(sf, o, shf[2])
+    plam, o = _cut(sf, o, shf[3])
+    theta, _ = _cut(sf, o, shf[4])
     return ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta
 
 
@@ -946,26 +951,23 @@ def _block_shapes(ip):
 def _block_views(bl_i, bl_f, ip):
     """The blocks' arrays as views of their two buffers (see :func:`_store_views`)."""
     shi, shf = _block_shapes(ip)
-    o1 = _size(shi[0])
-    bi = bl_i[:o1].reshape(shi[0])
-    scr = bl_i[o1 : o1 + _size(shi[1])].reshape(shi[1])
-    q1 = _size(shf[0])
-    q2 = q1 + _size(shf[1])
-    q3 = q2 + _size(shf[2])
-    fp = bl_f[:q1]
-    wk = bl_f[q1:q2]
-    bf = bl_f[q2:q3].reshape(shf[2])
-    b_pair = bl_f[q3 : q3 + _size(shf[3])].reshape(shf[3])
+    bi, o = _cut(bl_i, 0, shi[0])
+    scr, _ = _cut(bl_i, o, shi[1])
+    fp, o = _cut(bl_f, 0, shf[0])
+    wk, o = _cut(bl_f, o, shf[1])
+    bf, o = _cut(bl_f, o, shf[2])
+    b_pair, _ = _cut(bl_f, o, shf[3])
     return bi, scr, fp, wk, bf, b_pair
 
 
 @njit(cache=True)
 def _step(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
-    """One observation (see :func:`_step_in`) from the store's and the blocks' buffers."""
+    """One observation (see :func:`_step_in`) from the store's and the blocks' buffers (every array
+    borrowed, :mod:`.carve`)."""
     ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
     bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
-    return _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk, scr, f,
-                    ip, fp)
+    return _step_in(slots, hdr, ctab, borrow(pmask), borrow(pool), cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
+                    b_pair, wk, scr, borrow(f), ip, fp)
 
 
 @njit(cache=True, inline="always")
@@ -1051,6 +1053,7 @@ def _replay(s64, s32, pool, pmask, sf, bl_i, bl_f, feats, actions, degrees, size
     or when the set has died out)."""
     ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
     bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
+    pmask, pool, feats = borrow(pmask), borrow(pool), borrow(feats)
     while ip[IP_STEP] < actions.shape[0]:
         t = ip[IP_STEP]
         if ip[IP_H] == 0:
@@ -1104,8 +1107,10 @@ class Store:
         self.sf = np.zeros(size) if sf is None else sf
         self.s64[:IP_SIZE] = ip
         #: ``ip``: the engine's state (held count, current slots, free chunks...) and the layout
-        (self.ip, self.slots, self.hdr, self.ctab, self.cm, self.cnt, self.fsum, self.fout, self.lam, self.plam,
-         self.theta) = _store_views(self.s64, self.s32, self.sf)
+        self.ip = self.s64[:IP_SIZE]
+        (self.slots,) = _cut_all(self.s64[IP_SIZE:], sh64)
+        self.hdr, self.ctab, self.cm, self.cnt = _cut_all(self.s32, sh32)
+        self.fsum, self.fout, self.lam, self.plam, self.theta = _cut_all(self.sf, shf)
         # per vertex ``lam``: dispersion, two smallest pair dispersions, the argmin
         self.cm[1] = np.arange(chunks)[::-1]  # every chunk free, the lowest popped first
         if sf is None:
@@ -1220,7 +1225,7 @@ class _Blocks:
             shi, shf = _block_shapes(ip)
             self.i = np.empty(sum(_count(s) for s in shi), np.int64)
             self.f = np.empty(sum(_count(s) for s in shf))
-            self.views = bi, scr, fp, _, bf, pair = _block_views(self.i, self.f, ip)
+            self.views = bi, scr, fp, _, bf, pair = (*_cut_all(self.i, shi), *_cut_all(self.f, shf))
             fp[:] = self.fp
             if old is not None:  # kept: a step that asked for room resumes from its order and take
                 scr[:, : old[1].shape[1]] = old[1]
@@ -1231,6 +1236,17 @@ class _Blocks:
 def _count(shape: tuple[int, ...]) -> int:
     """The number of entries of an array of ``shape``."""
     return int(np.prod(shape, dtype=np.int64))
+
+
+def _cut_all(buf: np.ndarray, shapes: tuple[tuple[int, ...], ...]) -> list[np.ndarray]:
+    """``buf`` cut into consecutive arrays of ``shapes``, as the kernels cut it (:func:`_store_views`), for
+    Python: numpy views, which keep ``buf`` alive (the kernels' carved ones do not)."""
+    out, o = [], 0
+    for shape in shapes:
+        n = _count(shape)
+        out.append(buf[o : o + n].reshape(shape))
+        o += n
+    return out
 
 
 class FastEngine:
@@ -1335,6 +1351,7 @@ class FastEngine:
         bl.ensure(self._ip, maxb, st.vcap + 1, use_feat, max(maxb, st.rows))
         self._args = (*st.arrays(), bl.i, bl.f)
         self._step_args = (*self._args, self._no_features)  # a step without features
+        self._step_fn = entry_point(_step, self._step_args)  # its types fixed: no dispatch (see .jit)
 
     def _resize(self, rows: int, vcap: int, dcap: int, compact: bool, chunks: int | None = None) -> None:
         old = self._ip
@@ -1379,7 +1396,7 @@ class FastEngine:
         ipv[IP_R] = r
         ipv[IP_D] = d
         if f is None or not self.store.m:  # the common case, without building the arguments again
-            status = _step(*self._step_args)
+            status = self._step_fn(*self._step_args)
             if status != DONE:
                 self._run(_step, self._no_features, degree=d, status=status)
         else:
@@ -1487,7 +1504,7 @@ def _exercise_kernels() -> None:
 
 #: the kernels called from Python (the layouts by :class:`Store` and :class:`_Blocks`); the others are
 #: compiled as part of them
-ENTRY_KERNELS = (_step, _replay, _store_shapes, _store_views, _block_shapes, _block_views)
+ENTRY_KERNELS = (_step, _replay, _store_shapes, _block_shapes)
 
 from .jit import ensure_compiled  # noqa: E402 - needs the kernels above
 

@@ -46,3 +46,22 @@ def ensure_compiled(kernels: Sequence[Any], exercise: Callable[[], None]) -> Non
             exercise()
     else:
         exercise()
+
+
+def entry_point(kernel: Any, args: Sequence[Any]) -> Callable[..., Any]:
+    """The compiled function ``kernel``'s dispatcher runs for ``args``, to be called directly.
+
+    numba's dispatcher resolves the types of every argument at every call:
+    ~0.25 us of a 1.4 us step at N = 1 (eight arrays).  The compiled entry point
+    skips that, and does not check the types either, so it is only for
+    arguments whose types cannot change between calls (the engine's own
+    buffers, taken again whenever one is replaced).  ``kernel`` must have been
+    compiled for them.  If numba's private interface (``overloads``,
+    ``entry_point``) ever changes, this returns the dispatcher itself: slower,
+    never wrong."""
+    try:
+        from numba import typeof
+
+        return kernel.overloads[tuple(typeof(a) for a in args)].entry_point
+    except Exception:  # noqa: BLE001 - see above
+        return kernel
