@@ -318,11 +318,15 @@ def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x, theta, omega):
 
 
 @njit(cache=True)
-def _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, wk, f, ip, fp):
+def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     """Pass 1: score every candidate of every parent as blocks; returns the block count.
     Parent ``h`` (its rank) lives in physical row ``slot[h]``; blocks name the rank.
     Theta's working space is carved from ``wk`` (seven allocations a step
-    were ~0.3 us, a tenth of a step at N = 1)."""
+    were ~0.3 us, a tenth of a step at N = 1).  Like each pass, it takes the
+    buffers and carves its own views (see :func:`_step`)."""
+    ip, slots, hdr, ctab, _cm, cnt, fsum, fout, lam, plam, _theta = _store_views(s64, s32, sf)
+    bi, _scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
+    slot = slots[ip[IP_CUR]]
     b_par, b_kind, b_w, b_s, b_count, b_x, b_y = bi[0], bi[1], bi[2], bi[3], bi[4], bi[5], bi[6]
     b_theta, b_weight, b_lam = bf[0], bf[1], bf[2]
     H = ip[IP_H]
@@ -547,10 +551,13 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
 
 
 @njit(cache=True)
-def _select(nb, bi, bf, order, take, ip, fp, held_smallest):
+def _select(nb, s64, bl_i, bl_f, held_smallest):
     """Pass 2: the block order and how many candidates to take from each; returns the total.
     DST's s is ``held_smallest`` (the smallest model held before the step) when
     it is >= 0, else the smallest surviving candidate."""
+    ip, _ = _cut(s64, 0, (IP_SIZE,))
+    bi, scr, fp, _wk, bf, _pair = _block_views(bl_i, bl_f, ip)
+    order, take = scr[6], scr[7]
     b_count, b_x, b_y = bi[4], bi[5], bi[6]
     b_weight = bf[1]
     keep, n = ip[IP_KEEP], ip[IP_N]
@@ -647,7 +654,7 @@ def _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta):
 
 
 @njit(cache=True)
-def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip):
+def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     """Pass 3: write the kept candidates, in rank order, into ``slots[1 - cur]``
     (the row of each); sets the held count, the copies and the widest model.
     Parents without kept children have released their chunks already.
@@ -669,6 +676,8 @@ def _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, pl
     Tried and slower (N = 20 000, 12.4 s against 10.6 s): one pass, parent by
     parent, each parent's copies made and written while its row is in cache.
     """
+    ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
+    bi, scr, _fp, _wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, planar = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_PLANAR] != 0
     cur = ip[IP_CUR]
@@ -962,16 +971,20 @@ def _block_views(bl_i, bl_f, ip):
 
 @njit(cache=True)
 def _step(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
-    """One observation (see :func:`_step_in`) from the store's and the blocks' buffers (every array
-    borrowed, :mod:`.carve`)."""
-    ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
-    bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
-    return _step_in(slots, hdr, ctab, borrow(pmask), borrow(pool), cm, cnt, fsum, fout, lam, plam, theta, bi, bf,
-                    b_pair, wk, scr, borrow(f), ip, fp)
+    """One observation (see :func:`_step_in`) from the store's and the blocks' buffers.
+
+    The buffers are borrowed (:mod:`.carve`) and handed to the passes, which
+    carve their own views: eight borrowed buffers are cheaper to pass to a
+    compiled function than the twenty arrays cut from them (each a struct of
+    up to eleven words, with a reference count to check), ~0.4 us of a 0.8 us
+    step at N = 1.  Inlining the passes instead did as well but tripled the
+    kernels' compile time."""
+    return _step_in(borrow(s64), borrow(s32), borrow(pool), borrow(pmask), borrow(sf), borrow(bl_i), borrow(bl_f),
+                    borrow(f))
 
 
 @njit(cache=True, inline="always")
-def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk, scr, f, ip, fp):
+def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     """One observation (``ip[IP_R]``, ``ip[IP_D]``, features ``f``) in one call:
     score (pass 1), select (pass 2) and materialise (pass 3).  Returns
     ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
@@ -981,6 +994,8 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
     next call only materialises); ``OVER_CAP`` when a full or DST level is over
     ``cap``; ``COMPACT`` after a step that left the store far larger than the
     held set (Python shrinks it).  The counts are left in ``ip``."""
+    ip, slots, hdr, ctab, cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
+    bi, scr, _fp, _wk, _bf, b_pair = _block_views(bl_i, bl_f, ip)
     H = ip[IP_H]
     use_feat = ip[IP_FEAT] != 0
     vcap = ctab.shape[1] * CHUNK
@@ -995,12 +1010,12 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
             held_smallest = hdr[slot[0], H_NV]
             for h in range(1, H):
                 held_smallest = min(held_smallest, hdr[slot[h], H_NV])
-        nb = _count_blocks(slot, hdr, ctab, pmask, pool, cnt, fsum, fout, lam, plam, bi, bf, b_pair, wk, f, ip, fp)
+        nb = _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f)
         n_cand = ip[IP_PRUNED]  # joins dropped for the genus count as candidates, as theta's do
         for b in range(nb):
             n_cand += bi[4, b]
         take = scr[7]
-        total = _select(nb, bi, bf, scr[6], take, ip, fp, held_smallest)
+        total = _select(nb, s64, bl_i, bl_f, held_smallest)
         need = 0  # chunks the kept children may make their own: two for a join or a new vertex
         for b in range(nb):
             if bi[1, b] != FOLLOW:
@@ -1028,7 +1043,7 @@ def _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, thet
         ip[IP_PHASE] = 1
         return ROOM
     ip[IP_PHASE] = 0
-    _materialise(nb, slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, scr, f, ip)
+    _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f)
     ip[IP_STEP] += 1
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
@@ -1051,17 +1066,17 @@ def _replay(s64, s32, pool, pmask, sf, bl_i, bl_f, feats, actions, degrees, size
     ``actions[t]``.  Fills ``sizes[t + 1]``, ``cands[t + 1]`` and ``pruned[t + 1]``; returns as
     :func:`_step` does whenever Python must act (``DONE`` at the end of the log
     or when the set has died out)."""
-    ip, slots, hdr, ctab, cm, cnt, fsum, fout, lam, plam, theta = _store_views(s64, s32, sf)
-    bi, scr, fp, wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
-    pmask, pool, feats = borrow(pmask), borrow(pool), borrow(feats)
+    s64, s32, pool, pmask, sf, bl_i, bl_f = (borrow(s64), borrow(s32), borrow(pool), borrow(pmask), borrow(sf),
+                                             borrow(bl_i), borrow(bl_f))
+    feats = borrow(feats)
+    ip, _ = _cut(s64, 0, (IP_SIZE,))
     while ip[IP_STEP] < actions.shape[0]:
         t = ip[IP_STEP]
         if ip[IP_H] == 0:
             return DONE
         ip[IP_R] = actions[t]
         ip[IP_D] = degrees[t + 1]
-        status = _step_in(slots, hdr, ctab, pmask, pool, cm, cnt, fsum, fout, lam, plam, theta, bi, bf, b_pair, wk,
-                          scr, feats[t + 1], ip, fp)
+        status = _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, feats[t + 1])
         if ip[IP_STEP] > t:
             sizes[t + 1] = ip[IP_H]
             cands[t + 1] = ip[IP_NCAND]
