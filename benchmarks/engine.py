@@ -204,11 +204,12 @@ def main() -> None:
 
     if 4 in only:
         ring = ring_log()
-        floors = []
+        floors = [float("inf")] * 2
         for cls in (Old, FastEngine):
             replay_with(cls, Policy(n=1), ring)
-            t = min(replay_with(cls, Policy(n=1), ring)[0] for _ in range(3))
-            floors.append(1e6 * t / 5000)
+        for _ in range(10):  # interleaved, the least of 10: a run is a few milliseconds, a burst of load longer
+            for k, cls in enumerate((Old, FastEngine)):
+                floors[k] = min(floors[k], 1e6 * replay_with(cls, Policy(n=1), ring)[0] / 5000)
         print(f"4. per-step floor (N=1, one row): baseline {floors[0]:.1f} us, new {floors[1]:.1f} us (goal <= 3 us)")
 
     if 5 in only:

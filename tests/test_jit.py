@@ -36,7 +36,7 @@ def test_trials_find_every_kernel_compiled(manager, options, features, stop):
     assert [list(k.signatures) for k in fast.ENTRY_KERNELS] == before
 
 
-@pytest.mark.slow  # compiles the kernels from a cold cache (~20 s of CPU)
+@pytest.mark.slow  # compiles the kernels from a cold cache (about a minute of CPU)
 def test_a_cold_cache_is_compiled_once_and_said_once(tmp_path):
     env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"), "TOPOBENCH_PLUGINS": "randomwalk"}
     comp = tmp_path / "tiny.json"

@@ -83,7 +83,7 @@ from .isolation import STDERR_TAIL, Limits
 from .trial import TrialObserver, TrialOutcome, continues, run_trial
 from .worlds import resolve_world
 
-ZYGOTE_START_S = 300.0  #: a first run on a machine compiles the kernels (~20 s), under load more
+ZYGOTE_START_S = 300.0  #: a first run on a machine compiles the kernels (about a minute), under load more
 ZYGOTE_OVERHEAD_MB = 512  #: the zygote's own interpreter, inside the sandbox's one budget
 MAX_HYPOTHESES = 1 << 20
 MAX_VERTICES = 1 << 20

@@ -2,7 +2,8 @@
 
 numba compiles a kernel at its first call and caches the machine code on disk
 (``cache=True``: beside the sources, or under ``NUMBA_CACHE_DIR``).  Left to
-itself that first call — about 20 s — would happen inside the first trial, be
+itself that first call — about a minute of CPU (66-76 s on the 2-core
+development machine, 2026-12-17) — would happen inside the first trial, be
 reported as its ``inference`` time, and keep a new user waiting in silence.
 So importing the engine calls every kernel once on a tiny workload: from a
 warm cache that only loads them (a fraction of a second, paid once per process
@@ -17,7 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
-MESSAGE = "topobench: compiling the engine's kernels, once per installation, ~20 s"
+MESSAGE = "topobench: compiling the engine's kernels, once per installation, about a minute"
 
 
 def cached(kernels: Sequence[Any]) -> bool:
