@@ -23,7 +23,23 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-The latest figures (2026-12-17, evening: prefetching levels of FAR parents or
+The latest figures (2026-12-17, night, one full run 22:05-22:11 at load ~1:
+the kernels' arrays borrowed views without reference counts, the passes
+given the buffers, no type dispatch from ``step``; the floor interleaved,
+least of 10): 1. 8.3x (2.171 s -> 0.262 s); 2. 58.0 s CPU, 69 MB; 3. 890 and
+773 bytes; 4. 1.9 us (baseline 55.8); 5. 5.4x (12.17 s -> 2.23 s) and 3.3x
+(68.93 s -> 20.70 s).  A/B against the evening's tree (``engine_ab.py``):
+the borrowed views and the skipped dispatch N = 1 1.36x, N = 1000 1.03x,
+features at N = 1000 1.04x; then the passes given the buffers N = 1 1.14x,
+N = 1000 1.20x.  Perf showed why: at N = 1, ``NRT_incref``/``NRT_decref``
+(an atomic add on the buffer's count for every view, row and argument) held
+two thirds of the compiled step's samples.  Tried and not kept: inlining the
+passes into the step (a compiled step 0.33 us against 0.60, but the
+kernels' compile went from ~75 s to ~155 s); theta inlined at one call site
+(features at N = 1000 0.90x); an unstable sort of the weight classes
+(1.00x).  N = 100 000 is the goal still short.
+
+The evening's figures (2026-12-17: prefetching levels of FAR parents or
 more, follows written in pass 3a, compaction delayed by OVERSIZED_STEPS, a
 top-N store's rows kept, features' buffer taken over on chunk growth), one full
 run at load ~1 with other work on the second core: 1. 9.1x (3.317 s -> 0.363

@@ -51,6 +51,11 @@ is three buffers (int64: the state ``ip`` and ``slots``; int32; float64) besides
 ``fp``), each array of the kernels a view of one by a layout kept in ``ip``
 (:func:`_store_shapes`, :func:`_block_shapes`) — since numba's argument
 checks cost ~85 ns per array: 19 arrays were 1.6 us of a 3.5 us step at N = 1.
+The views are carved without reference counts (:mod:`.carve`), the passes
+take the buffers and carve their own, and ``step`` calls ``_step``'s compiled
+entry point, past numba's type dispatch (:func:`~.jit.entry_point`): the
+counts' atomic instructions had been most of a step's compiled time at N = 1,
+where a step now costs ~0.6 us compiled, ~1.2 us from Python.
 
 Levels of :data:`FAR` parents or more do not fit in cache (at N = 100 000 the
 store is tens of megabytes), and each parent is a chain of dependent reads:
