@@ -1274,6 +1274,7 @@ class FastEngine:
 
     def __init__(self, policy: Policy, degree: int, features: np.ndarray | None) -> None:
         self.policy = policy
+        self._top_n = policy.keep == KEEP_TOP_N  #: a top-N store keeps its rows, at most N (see _room)
         self._check_degree(degree)
         m = 0 if features is None or not policy.use_features else int(features.shape[0])
         st = Store(1, CHUNK, max(degree, 2), m, 64)
@@ -1300,8 +1301,7 @@ class FastEngine:
         ip[IP_DSTHELD], ip[IP_CAP], ip[IP_NORM], ip[IP_PLANAR] = p.dst_smallest == "held", p.cap, p.norm, p.planar
         ip[IP_H], ip[IP_NFREE], ip[IP_WIDEST] = 1, st.chunks - 1, 1
         st.cm[1, : st.chunks - 1] = np.arange(st.chunks - 1, 0, -1)  # chunk 0 is the root's
-        self._ip = ip
-        self._ipv = memoryview(ip)  #: ``ip`` read and written item by item from Python: ~3x a numpy item
+        self._bind(ip)
         self._args: tuple[np.ndarray, ...] = ()
         #: the largest the store has been (it changes size only when it is replaced)
         self.peak_nbytes = st.nbytes()
@@ -1343,8 +1343,7 @@ class FastEngine:
             total = int(ip[IP_TOTAL])
             rows = st.rows
             if total > rows:  # a top-N set never needs more than N rows: there, doubled (few resizes as it fills)
-                top = self.policy.keep == KEEP_TOP_N
-                rows = max(total, min(self.policy.n, 2 * rows) if top else rows + rows // 8)
+                rows = max(total, min(self.policy.n, 2 * rows) if self._top_n else rows + rows // 8)
             chunks, need, nfree = st.chunks, int(ip[IP_NEED]), int(ip[IP_NFREE])
             if need > nfree:
                 chunks = max(chunks + chunks // 4, chunks + need - nfree)
@@ -1362,7 +1361,7 @@ class FastEngine:
             width = _round_up(int(ip[IP_WIDEST]) + 5)
             vcap = width if st.vcap > 2 * width else st.vcap
             live = st.chunks - int(ip[IP_NFREE])
-            rows = st.rows if self.policy.keep == KEEP_TOP_N else max(H + H // 4, 1)
+            rows = st.rows if self._top_n else max(H + H // 4, 1)
             self._resize(rows, vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
         st = self.store
         use_feat = bool(st.m)
@@ -1373,13 +1372,19 @@ class FastEngine:
         self._step_args = (*self._args, self._no_features)  # a step without features
         self._step_fn = entry_point(_step, self._step_args)  # its types fixed: no dispatch (see .jit)
 
+    def _bind(self, ip: np.ndarray) -> None:
+        """Take ``ip`` (a new store's) as the engine's state, and a ``memoryview`` of it, through which
+        ``step`` reads and writes items from Python at a third of a numpy item's cost."""
+        self._ip = ip
+        self._ipv = memoryview(ip)
+
     def _resize(self, rows: int, vcap: int, dcap: int, compact: bool, chunks: int | None = None) -> None:
         old = self._ip
         held = self.slot.copy()
         self.store, nfree = self.store.resized(rows, vcap, dcap, held, compact, chunks)
         self.peak_nbytes = max(self.peak_nbytes, self.store.nbytes())
-        ip = self._ip = self.store.ip  # the state carried over, the new store's layout kept
-        self._ipv = memoryview(ip)
+        ip = self.store.ip  # the state carried over, the new store's layout kept
+        self._bind(ip)
         layout = ip[IP_ROWS : IP_M + 1].copy()
         ip[:] = old
         ip[IP_ROWS : IP_M + 1] = layout
