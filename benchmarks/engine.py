@@ -37,7 +37,9 @@ two thirds of the compiled step's samples.  Tried and not kept: inlining the
 passes into the step (a compiled step 0.33 us against 0.60, but the
 kernels' compile went from ~75 s to ~155 s); theta inlined at one call site
 (features at N = 1000 0.90x); an unstable sort of the weight classes
-(1.00x).  N = 100 000 is the goal still short.
+(1.00x).  N = 100 000 is the goal still short: against the evening's tree
+41.0 s -> 37.1 s (1.10x, least of 2 each); figure 2 alone read 39.1 s at
+22:42 and 55.7-58.0 s half an hour before, on the same tree.
 
 The evening's figures (2026-12-17: prefetching levels of FAR parents or
 more, follows written in pass 3a, compaction delayed by OVERSIZED_STEPS, a
