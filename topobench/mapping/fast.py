@@ -981,9 +981,9 @@ def _step(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     The buffers are borrowed (:mod:`.carve`) and handed to the passes, which
     carve their own views: eight borrowed buffers are cheaper to pass to a
     compiled function than the twenty arrays cut from them (each a struct of
-    up to eleven words, with a reference count to check), ~0.4 us of a 0.8 us
-    step at N = 1.  Inlining the passes instead did as well but tripled the
-    kernels' compile time."""
+    up to eleven words, with a reference count to check): a compiled step at
+    N = 1 went from 0.80 to 0.60 us.  Inlining the passes instead made it
+    0.33 us but doubled the kernels' compile (~75 s to ~155 s of CPU)."""
     return _step_in(borrow(s64), borrow(s32), borrow(pool), borrow(pmask), borrow(sf), borrow(bl_i), borrow(bl_f),
                     borrow(f))
 
