@@ -131,28 +131,38 @@ def test_block_buffers_follow_the_store_with_features():
 
 def _references(eng: FastEngine) -> np.ndarray:
     """How many held rows name each chunk, counted from the rows themselves."""
-    from topobench.mapping.fast import CHUNK
+    from topobench.mapping.fast import CHUNK, CHUNK_ID
 
     st = eng.store
     refs = np.zeros(st.chunks, np.int64)
     for row in eng.slot:
         nv = int(st.hdr[row, 0])
-        np.add.at(refs, st.ctab[row, : (nv + CHUNK - 1) // CHUNK], 1)
+        np.add.at(refs, st.ctab[row, : (nv + CHUNK - 1) // CHUNK] & CHUNK_ID, 1)
     return refs
 
 
 def _check_chunks(eng: FastEngine) -> None:
-    """Every chunk's count equals the rows naming it, the free stack holds
-    exactly the unnamed chunks, and each held row's pending mask matches its
-    records (chunks carry no mask of their own any more)."""
-    from topobench.mapping.fast import IP_NFREE
+    """A chunk a held row owns (may write in place) is named by that row alone,
+    the free stack holds each chunk at most once and none that a held row
+    names, and each held row's pending mask matches its records (chunks carry
+    no mask of their own any more).  Then a sweep gives back exactly the
+    chunks no held row names, and changes no answer."""
+    from topobench.mapping.fast import CHUNK, CHUNK_ID, IP_NFREE, OWNED
 
     st = eng.store
     refs = _references(eng)
-    assert (st.cm[0] == refs).all()
+    for row in eng.slot:
+        ids = st.ctab[row, : (int(st.hdr[row, 0]) + CHUNK - 1) // CHUNK]
+        assert (refs[ids[(ids & OWNED) != 0] & CHUNK_ID] == 1).all()
+    free = st.cm[1, : int(eng._ip[IP_NFREE])]
+    assert len(set(free.tolist())) == len(free) and (refs[free] == 0).all()
+    _check_row_masks(eng)
+    before = eng.export()
+    eng._collect()
+    st = eng.store
     nfree = int(eng._ip[IP_NFREE])
     assert sorted(st.cm[1, :nfree].tolist()) == np.flatnonzero(refs == 0).tolist()
-    _check_row_masks(eng)
+    assert eng.export() == before
 
 
 def test_a_copied_child_shares_its_parents_chunks_until_it_writes():

@@ -21,9 +21,13 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
   bytes held per hypothesis follow what the hypotheses do not share, not
   their size (at N = 1000 on a 50-node world, models of 200 vertices at the
   peak: 3.1 KB a row when every row held its whole model, see
-  ``benchmarks/engine.py`` for today's figure).  ``cm[0]`` holds the chunks'
-  reference counts, ``cm[1]`` the stack of free ones.  A reused row may hold
-  stale entries past its vertex count: nothing reads them;
+  ``benchmarks/engine.py`` for today's figure).  A ``ctab`` entry's
+  :data:`OWNED` bit says that no other row names the chunk, so the row may
+  write it in place; a row without it copies the chunk first.  Chunks carry no
+  reference counts: ``cm[1]`` is the stack of free ones, and chunks that no
+  row names any more are given back all at once when it runs short (a sweep,
+  :func:`_sweep`, marking in ``cm[0]``).  A reused row may hold stale entries
+  past its vertex count: nothing reads them;
 * with features: per-vertex ``cnt``, ``fsum``, ``fout`` (count, sum, sum of
   outer products), cached dispersions ``lam[h, 0, i]`` and ``plam[h, i, j]``
   (with each vertex's two smallest pair dispersions and where the smallest is,
@@ -88,6 +92,14 @@ FOLLOW, JOIN, NEW = 0, 1, 2
 CHUNK = 8  #: vertex records per chunk
 AHEAD = 8  #: parents between the stages of a prefetched chain (see :mod:`.prefetch`)
 FAR = 4096  #: levels of fewer parents are read from cache: prefetching them only costs instructions
+#: the bit of a ``ctab`` entry that says the row is the only one naming the chunk (it may write it in place);
+#: the chunk's number is the entry's low bits (``& CHUNK_ID``).  One bit in place of a reference count per
+#: chunk: a copied row clears it in both rows (its chunk table is read for the copy anyway), a dropped row
+#: touches nothing, and chunks no row names any more go back to the free stack at the next sweep
+#: (:func:`_sweep`) — at N = 100 000 the counts' increments and decrements had been a read and a write of
+#: a random cache line per chunk of every copied and every dropped row
+OWNED = 1 << 30
+CHUNK_ID = OWNED - 1
 PBITS = 32  #: vertices per word of a row's pending mask (``pmask``, uint32 words: 4 bytes a row per 32 vertices)
 H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
 
@@ -96,8 +108,8 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
  IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED,
  # the layout of the store's and the blocks' buffers (see :func:`_store_shapes`, :func:`_block_shapes`)
  IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH,
- IP_OVERSIZED) = range(31)
-IP_SIZE = 31
+ IP_OVERSIZED, IP_WANT, IP_SWEEPS) = range(33)
+IP_SIZE = 33
 #: steps in a row a store must be far larger than its set (rows, chunks or width) before it is compacted: a
 #: top-N set swings between N and a tenth of it, and its widest model between 300 vertices and 90, within a
 #: few steps, and compacting at each dip (and growing back at each rise) was a fifth of the engine's time at
@@ -112,7 +124,7 @@ DONE, ROOM, OVER_CAP, WIDEN, COMPACT = 0, 1, 2, 3, 4
 @njit(cache=True, inline="always")
 def _rec(ctab, h, v, rs):
     """(chunk, offset of the record) of vertex ``v`` of row ``h``; ``rs`` the record size."""
-    return ctab[h, v >> 3], (v & 7) * rs
+    return ctab[h, v >> 3] & CHUNK_ID, (v & 7) * rs
 
 
 @njit(cache=True, inline="always")
@@ -190,29 +202,56 @@ def _keeps_planar(pool, ctab, h, rs, v, p, w, s):
 
 @njit(cache=True, inline="always")
 def _own(pool, ctab, cm, ip, h, k):
-    """The chunk ``k`` of row ``h``, made the row's own first if another row shares it."""
-    c = ctab[h, k]
-    if cm[0, c] > 1:
-        ip[IP_NFREE] -= 1
-        n = cm[1, ip[IP_NFREE]]
-        for q in range(pool.shape[1]):  # a loop, not a slice assignment: see _copy_features
-            pool[n, q] = pool[c, q]
-        cm[0, c] -= 1
-        cm[0, n] = 1
-        ctab[h, k] = n
-        return n
-    return c
+    """The chunk ``k`` of row ``h``, made the row's own first (a copy from the
+    free stack) unless the row owns it already (:data:`OWNED`)."""
+    e = ctab[h, k]
+    if e & OWNED:
+        return e & CHUNK_ID
+    ip[IP_NFREE] -= 1
+    n = cm[1, ip[IP_NFREE]]
+    for q in range(pool.shape[1]):  # a loop, not a slice assignment: see _copy_features
+        pool[n, q] = pool[e, q]
+    ctab[h, k] = n | OWNED
+    return n
 
 
-@njit(cache=True, inline="always")
-def _release(ctab, cm, ip, h, x):
-    """Drop row ``h``'s references to the chunks of its ``x`` vertices."""
-    for k in range((x + CHUNK - 1) >> 3):
-        c = ctab[h, k]
-        cm[0, c] -= 1
+@njit(cache=True)
+def _sweep(s64, s32, sf, bl_i):
+    """Give back every chunk that no kept parent names (``scr[0][h]`` set for a
+    parent with a kept child): mark the named ones in ``cm[0]``, then stack the
+    rest on ``cm[1]`` in descending order, so that they are popped in ascending
+    order (new chunks are written one after another in memory).  Chunks carry
+    no reference counts (see :data:`OWNED`): a dropped row or an abandoned
+    shared chunk costs nothing until the free stack runs short, and then one
+    pass over the kept rows' chunk tables returns all of them at once."""
+    s64, s32, sf, bl_i = borrow(s64), borrow(s32), borrow(sf), borrow(bl_i)
+    ip, slots, hdr, ctab, cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
+    shi, _shf = _block_shapes(ip)
+    scr, _ = _cut(bl_i, _size(shi[0]), shi[1])
+    kept = scr[0]
+    slot = slots[ip[IP_CUR]]
+    H = ip[IP_H]
+    chunks = cm.shape[1]
+    for c in range(chunks):
+        cm[0, c] = 0
+    far = H >= FAR
+    for h in range(H):
+        if far and h + 2 * AHEAD < H and kept[h + 2 * AHEAD] != 0:  # the rows ahead (see .prefetch)
+            prefetch(hdr, slot[h + 2 * AHEAD], 0)
+        if far and h + AHEAD < H and kept[h + AHEAD] != 0:
+            prefetch(ctab, slot[h + AHEAD], 0)
+        if kept[h] == 0:
+            continue
+        row = slot[h]
+        for k in range((hdr[row, H_NV] + CHUNK - 1) >> 3):
+            cm[0, ctab[row, k] & CHUNK_ID] = 1
+    nfree = 0
+    for c in range(chunks - 1, -1, -1):
         if cm[0, c] == 0:
-            cm[1, ip[IP_NFREE]] = c
-            ip[IP_NFREE] += 1
+            cm[1, nfree] = c
+            nfree += 1
+    ip[IP_NFREE] = nfree
+    ip[IP_SWEEPS] += 1
 
 
 @njit(cache=True)
@@ -362,7 +401,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         if far and h + AHEAD < H:
             r1 = slot[h + AHEAD]
             v1 = hdr[r1, H_PV]
-            prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
+            prefetch(pool, ctab[r1, v1 >> 3] & CHUNK_ID, (v1 & 7) * rs)
         if far and h + AHEAD // 2 < H:  # the vertices the robot's port leads to, or its neighbours
             r1 = slot[h + AHEAD // 2]
             v1 = hdr[r1, H_PV]
@@ -371,13 +410,13 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             e1 = pool[c1, o1 + 1 + (hdr[r1, H_PR] + r) % d1]
             if e1 >= 0:
                 u1 = e1 // STRIDE
-                prefetch(pool, ctab[r1, u1 >> 3], (u1 & 7) * rs)
+                prefetch(pool, ctab[r1, u1 >> 3] & CHUNK_ID, (u1 & 7) * rs)
             elif not use_feat:
                 for q in range(d1):
                     e1 = pool[c1, o1 + 1 + q]
                     if e1 >= 0:
                         u1 = e1 // STRIDE
-                        prefetch(pool, ctab[r1, u1 >> 3], (u1 & 7) * rs)
+                        prefetch(pool, ctab[r1, u1 >> 3] & CHUNK_ID, (u1 & 7) * rs)
         row = slot[h]
         v = hdr[row, H_PV]
         cv, ov = _rec(ctab, row, v, rs)
@@ -662,7 +701,8 @@ def _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta):
 def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     """Pass 3: write the kept candidates, in rank order, into ``slots[1 - cur]``
     (the row of each); sets the held count, the copies and the widest model.
-    Parents without kept children have released their chunks already.
+    Parents without kept children are left as they are: their rows are free,
+    and their chunks garbage for the next sweep unless a kept row names them.
 
     The first kept child of each parent takes over the parent's row in place (a
     follow, three in four kept children, is then two integers instead of a row
@@ -718,13 +758,12 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 prefetch(ctab, r2, ctab.shape[1] - 1)
         if far and i + AHEAD < nb:
             b1 = order[i + AHEAD]
-            if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the counts a copy raises, the targets' records
+            if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
                 r1 = slot[b_par[b1]]
                 v1 = hdr[r1, H_PV]
-                prefetch(pool, ctab[r1, v1 >> 3], (v1 & 7) * rs)
+                prefetch(pool, ctab[r1, v1 >> 3] & CHUNK_ID, (v1 & 7) * rs)
                 for q in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
-                    c1 = ctab[r1, q]
-                    prefetch(cm, 0, c1)
+                    c1 = ctab[r1, q] & CHUNK_ID
                     if (pmask[r1, q >> 2] >> ((q & 3) * CHUNK)) & 0xFF:
                         prefetch(pool, c1, 0)
                         prefetch(pool, c1, pool.shape[1] - 1)
@@ -799,10 +838,10 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                     x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
                     for q in range(hdr.shape[1]):
                         hdr[dst, q] = hdr[src, q]
-                    for q in range((x + CHUNK - 1) >> 3):
-                        c = ctab[src, q]
+                    for q in range((x + CHUNK - 1) >> 3):  # shared now: owned by neither row
+                        c = ctab[src, q] & CHUNK_ID
+                        ctab[src, q] = c
                         ctab[dst, q] = c
-                        cm[0, c] += 1
                     for q in range((x + PBITS - 1) // PBITS):
                         pmask[dst, q] = pmask[src, q]
                     if use_feat:
@@ -819,23 +858,20 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         if far and i + AHEAD < out and c_b[i + AHEAD] >= 0:
             h1 = new_slot[i + AHEAD]
             v1 = hdr[h1, H_PV]
-            c1 = ctab[h1, v1 >> 3]
+            c1 = ctab[h1, v1 >> 3] & CHUNK_ID
             prefetch(pool, c1, 0)  # the whole chunk: a shared one is copied
             prefetch(pool, c1, pool.shape[1] - 1)
-            prefetch(cm, 0, c1)
             prefetch(pmask, h1, v1 // PBITS)
             if b_kind[c_b[i + AHEAD]] == JOIN:
                 w1 = c_w[i + AHEAD]
-                c1 = ctab[h1, w1 >> 3]
+                c1 = ctab[h1, w1 >> 3] & CHUNK_ID
                 prefetch(pool, c1, 0)
                 prefetch(pool, c1, pool.shape[1] - 1)
-                prefetch(cm, 0, c1)
                 prefetch(pmask, h1, w1 // PBITS)
             n1 = ip[IP_NFREE] - 1 - AHEAD  # a chunk the children ahead may be given (the stack's top)
             if n1 >= 0:
                 prefetch(pool, cm[1, n1], 0)
                 prefetch(pool, cm[1, n1], pool.shape[1] - 1)
-                prefetch(cm, 0, cm[1, n1])
         b = c_b[i]
         if b < 0:  # a follow, written in pass 3a
             continue
@@ -853,8 +889,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
                 ip[IP_NFREE] -= 1
                 cx = cm[1, ip[IP_NFREE]]
-                cm[0, cx] = 1
-                ctab[h, x >> 3] = cx
+                ctab[h, x >> 3] = cx | OWNED
             else:
                 cx = _own(pool, ctab, cm, ip, h, x >> 3)
             ox = (x & 7) * rs
@@ -995,11 +1030,13 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
     (a model about to outgrow the width, a degree over the records', block or
     scratch arrays too small); ``ROOM`` after selecting when the store lacks
-    rows or chunks for the kept candidates (``ip[IP_PHASE]`` is then 1: the
-    next call only materialises); ``OVER_CAP`` when a full or DST level is over
+    rows or chunks for the kept candidates, a sweep (:func:`_sweep`)
+    included, or a sweep left fewer free chunks than half the live ones (so
+    that sweeps stay a few steps apart: ``ip[IP_WANT]``), and ``ip[IP_PHASE]``
+    is then 1: the next call only materialises; ``OVER_CAP`` when a full or DST level is over
     ``cap``; ``COMPACT`` after a step that left the store far larger than the
     held set (Python shrinks it).  The counts are left in ``ip``."""
-    ip, slots, hdr, ctab, cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
+    ip, slots, hdr, ctab, _cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
     bi, scr, _fp, _wk, _bf, b_pair = _block_views(bl_i, bl_f, ip)
     H = ip[IP_H]
     use_feat = ip[IP_FEAT] != 0
@@ -1028,26 +1065,21 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         ip[IP_NCAND], ip[IP_TOTAL], ip[IP_NB], ip[IP_NEED] = n_cand, total, nb, need
         if ip[IP_KEEP] != KEEP_TOP_N and total > ip[IP_CAP]:
             return OVER_CAP
-        kept = scr[0]  # a parent without kept children: its row is free, its chunks released (before
-        kept[:H] = 0  # the room for the new chunks is counted)
-        for b in range(nb):
-            if take[b] > 0:
-                kept[bi[0, b]] = 1
-        far = H >= FAR
-        for h in range(H):
-            if far and h + 2 * AHEAD < H and kept[h + 2 * AHEAD] == 0:  # the dropped rows ahead, then their chunks' counts
-                prefetch(hdr, slot[h + 2 * AHEAD], 0)
-            if far and h + AHEAD < H and kept[h + AHEAD] == 0:
-                r1 = slot[h + AHEAD]
-                for k in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
-                    prefetch(cm, 0, ctab[r1, k])
-            if kept[h] == 0:
-                _release(ctab, cm, ip, slot[h], hdr[slot[h], H_NV])
+        ip[IP_WANT] = 0
+        if ip[IP_NEED] > ip[IP_NFREE]:  # the chunks no kept parent names back on the free stack
+            kept = scr[0]
+            kept[:H] = 0
+            for b in range(nb):
+                if take[b] > 0:
+                    kept[bi[0, b]] = 1
+            _sweep(s64, s32, sf, bl_i)
+            ip[IP_WANT] = ip[IP_NEED] + (pool.shape[0] - ip[IP_NFREE]) // 2
     total, nb = ip[IP_TOTAL], ip[IP_NB]
-    if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE]:
+    if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE] or ip[IP_WANT] > ip[IP_NFREE]:
         ip[IP_PHASE] = 1
         return ROOM
     ip[IP_PHASE] = 0
+    ip[IP_WANT] = 0
     _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f)
     ip[IP_STEP] += 1
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
@@ -1163,7 +1195,19 @@ class Store:
     def records(self, h: int, nv: int) -> np.ndarray:
         """Row ``h``'s first ``nv`` vertex records (degree, then the ports), gathered from its chunks."""
         k = (nv + CHUNK - 1) // CHUNK
-        return self.pool[self.ctab[h, :k], : CHUNK * (self.dcap + 1)].reshape(k * CHUNK, self.dcap + 1)[:nv]
+        return self.pool[self.ctab[h, :k] & CHUNK_ID, : CHUNK * (self.dcap + 1)].reshape(k * CHUNK, self.dcap + 1)[:nv]
+
+    def named(self, held: np.ndarray) -> np.ndarray:
+        """The chunks that the rows ``held`` name, ascending (the live ones: the
+        others are free or garbage that the next sweep gives back)."""
+        k = (self.hdr[held, H_NV].astype(np.int64) + CHUNK - 1) // CHUNK
+        ids = self.ctab[held] & CHUNK_ID
+        return np.unique(ids[np.arange(ids.shape[1]) < k[:, None]])
+
+    def _grown_free(self, chunks: int) -> np.ndarray:
+        """The free stack of a copy of ``chunks`` chunks that keeps every chunk
+        where it was: the new ones (popped first), then this store's stack."""
+        return np.concatenate([np.arange(chunks - 1, self.chunks - 1, -1), self.cm[1, : self.ip[IP_NFREE]]])
 
     def resized(self, rows: int, vcap: int, dcap: int, held: np.ndarray, compact: bool,
                 chunks: int | None = None) -> tuple["Store", int]:
@@ -1179,27 +1223,26 @@ class Store:
         same_rows = not compact and rows == self.rows and vcap == self.vcap  # the features' buffer taken over
         sf = self.sf if same_rows else None
         if compact or dcap != od:
-            live = np.flatnonzero(self.cm[0] > 0) if compact else np.arange(self.chunks)
+            live = self.named(held) if compact else np.arange(self.chunks)
             chunks = max(chunks or 0, len(live)) if compact else max(chunks or self.chunks, self.chunks)
             new = Store(rows, vcap, dcap, self.m, chunks, sf)
             renumber = np.zeros(self.chunks, np.int32)
             renumber[live] = np.arange(len(live), dtype=np.int32)
-            new.ctab[:n, : ov // CHUNK] = renumber[self.ctab[src, : ov // CHUNK]]
+            ids = self.ctab[src, : ov // CHUNK]
+            new.ctab[:n, : ov // CHUNK] = renumber[ids & CHUNK_ID] | (ids & OWNED)
             recs = np.full((len(live), CHUNK, dcap + 1), ABSENT, new.pool.dtype)
             recs[:, :, : od + 1] = self.pool[live, : CHUNK * (od + 1)].reshape(len(live), CHUNK, od + 1)
             new.pool[: len(live), : CHUNK * (dcap + 1)] = recs.reshape(len(live), CHUNK * (dcap + 1))
-            new.cm[0, : len(live)] = self.cm[0, live]
-            free = np.flatnonzero(new.cm[0] == 0)[::-1]
-        else:  # growth in place: every row and chunk where it was, the new chunks free
+            new_free = np.arange(chunks - 1, len(live) - 1, -1) if compact else self._grown_free(chunks)
+        else:  # growth in place: every row and chunk where it was
             chunks = max(chunks or self.chunks, self.chunks)
             new = Store(rows, vcap, dcap, self.m, chunks, sf)
             new.ctab[:n, : ov // CHUNK] = self.ctab[:, : ov // CHUNK]
             new.pool[: self.chunks] = self.pool
-            new.cm[0, : self.chunks] = self.cm[0]
-            free = np.concatenate([np.arange(chunks - 1, self.chunks - 1, -1), self.cm[1, : self.ip[IP_NFREE]]])
+            new_free = self._grown_free(chunks)
         new.hdr[:n, : H_TPD + od + 1] = self.hdr[src]
         new.pmask[:n, : _words(ov)] = self.pmask[src, : _words(ov)]
-        new.cm[1, : len(free)] = free
+        new.cm[1, : len(new_free)] = new_free
         if self.m:
             new.cnt[:n, :ov] = self.cnt[src, :ov]
         if self.m and sf is None:
@@ -1208,7 +1251,7 @@ class Store:
             new.lam[:n, :, :ov] = self.lam[src, :, :ov]
             new.plam[:n, :ov, :ov] = self.plam[src, :ov, :ov]
             new.theta[:n] = self.theta[src]
-        return new, len(free)
+        return new, len(new_free)
 
 
 class _Blocks:
@@ -1283,7 +1326,7 @@ class FastEngine:
         rec[1 : degree + 1] = PENDING
         st.pool[0, : st.dcap + 1] = rec
         st.pmask[0, 0] = 1
-        st.cm[0, 0] = 1
+        st.ctab[0, 0] = OWNED  # chunk 0, the root's
         st.hdr[0, H_NV], st.hdr[0, H_NP], st.hdr[0, H_TPD + degree] = 1, degree, degree
         if m:
             f = np.asarray(features, dtype=float)
@@ -1344,7 +1387,8 @@ class FastEngine:
             rows = st.rows
             if total > rows:  # a top-N set never needs more than N rows: there, doubled (few resizes as it fills)
                 rows = max(total, min(self.policy.n, 2 * rows) if self._top_n else rows + rows // 8)
-            chunks, need, nfree = st.chunks, int(ip[IP_NEED]), int(ip[IP_NFREE])
+            chunks, nfree = st.chunks, int(ip[IP_NFREE])
+            need = max(int(ip[IP_NEED]), int(ip[IP_WANT]))  # what the step needs, or a sweep found too few free
             if need > nfree:
                 chunks = max(chunks + chunks // 4, chunks + need - nfree)
             self._resize(rows, st.vcap, st.dcap, compact=False, chunks=chunks)
@@ -1371,6 +1415,15 @@ class FastEngine:
         self._args = (*st.arrays(), bl.i, bl.f)
         self._step_args = (*self._args, self._no_features)  # a step without features
         self._step_fn = entry_point(_step, self._step_args)  # its types fixed: no dispatch (see .jit)
+
+    def _collect(self) -> None:
+        """Sweep now (:func:`_sweep`): every chunk that no held row names goes back
+        on the free stack.  The kernels sweep when the stack runs short; the
+        tests call this to check that a sweep loses nothing named and keeps
+        nothing else."""
+        H = int(self._ip[IP_H])
+        self._blocks.views[1][0, :H] = 1  # every held row counts as kept
+        _sweep(self.store.s64, self.store.s32, self.store.sf, self._blocks.i)
 
     def _bind(self, ip: np.ndarray) -> None:
         """Take ``ip`` (a new store's) as the engine's state, and a ``memoryview`` of it, through which
