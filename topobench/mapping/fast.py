@@ -108,8 +108,8 @@ H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]``
  IP_WIDEST, IP_NCAND, IP_TOTAL, IP_COPIES, IP_NB, IP_PHASE, IP_STEP, IP_NEED, IP_PLANAR, IP_PRUNED,
  # the layout of the store's and the blocks' buffers (see :func:`_store_shapes`, :func:`_block_shapes`)
  IP_ROWS, IP_VCAP, IP_DCAP, IP_CHUNKS, IP_M, IP_BSIZE, IP_BWIDTH, IP_SCRATCH,
- IP_OVERSIZED, IP_WANT, IP_SWEEPS) = range(33)
-IP_SIZE = 33
+ IP_OVERSIZED, IP_SWEEPS) = range(32)
+IP_SIZE = 32
 #: steps in a row a store must be far larger than its set (rows, chunks or width) before it is compacted: a
 #: top-N set swings between N and a tenth of it, and its widest model between 300 vertices and 90, within a
 #: few steps, and compacting at each dip (and growing back at each rise) was a fifth of the engine's time at
@@ -1030,10 +1030,9 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     ``DONE``; ``WIDEN`` before scoring when the layout cannot take the step
     (a model about to outgrow the width, a degree over the records', block or
     scratch arrays too small); ``ROOM`` after selecting when the store lacks
-    rows or chunks for the kept candidates, a sweep (:func:`_sweep`)
-    included, or a sweep left fewer free chunks than half the live ones (so
-    that sweeps stay a few steps apart: ``ip[IP_WANT]``), and ``ip[IP_PHASE]``
-    is then 1: the next call only materialises; ``OVER_CAP`` when a full or DST level is over
+    rows or chunks for the kept candidates, after a sweep (:func:`_sweep`)
+    if chunks were short (``ip[IP_PHASE]`` is then 1: the next call only
+    materialises); ``OVER_CAP`` when a full or DST level is over
     ``cap``; ``COMPACT`` after a step that left the store far larger than the
     held set (Python shrinks it).  The counts are left in ``ip``."""
     ip, slots, hdr, ctab, _cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
@@ -1065,21 +1064,19 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         ip[IP_NCAND], ip[IP_TOTAL], ip[IP_NB], ip[IP_NEED] = n_cand, total, nb, need
         if ip[IP_KEEP] != KEEP_TOP_N and total > ip[IP_CAP]:
             return OVER_CAP
-        ip[IP_WANT] = 0
-        if ip[IP_NEED] > ip[IP_NFREE]:  # the chunks no kept parent names back on the free stack
+        if ip[IP_NEED] > ip[IP_NFREE]:  # the chunks no kept parent names back on the free stack (the store
+            # grows only if that is still too few: when it would have with counted chunks)
             kept = scr[0]
             kept[:H] = 0
             for b in range(nb):
                 if take[b] > 0:
                     kept[bi[0, b]] = 1
             _sweep(s64, s32, sf, bl_i)
-            ip[IP_WANT] = ip[IP_NEED] + (pool.shape[0] - ip[IP_NFREE]) // 2
     total, nb = ip[IP_TOTAL], ip[IP_NB]
-    if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE] or ip[IP_WANT] > ip[IP_NFREE]:
+    if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE]:
         ip[IP_PHASE] = 1
         return ROOM
     ip[IP_PHASE] = 0
-    ip[IP_WANT] = 0
     _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f)
     ip[IP_STEP] += 1
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
@@ -1387,8 +1384,7 @@ class FastEngine:
             rows = st.rows
             if total > rows:  # a top-N set never needs more than N rows: there, doubled (few resizes as it fills)
                 rows = max(total, min(self.policy.n, 2 * rows) if self._top_n else rows + rows // 8)
-            chunks, nfree = st.chunks, int(ip[IP_NFREE])
-            need = max(int(ip[IP_NEED]), int(ip[IP_WANT]))  # what the step needs, or a sweep found too few free
+            chunks, need, nfree = st.chunks, int(ip[IP_NEED]), int(ip[IP_NFREE])
             if need > nfree:
                 chunks = max(chunks + chunks // 4, chunks + need - nfree)
             self._resize(rows, st.vcap, st.dcap, compact=False, chunks=chunks)
