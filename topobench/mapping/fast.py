@@ -377,6 +377,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, norm = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_NORM]
     planar = ip[IP_PLANAR] != 0
+    top_n = ip[IP_KEEP] == KEEP_TOP_N
     omega = fp[FP_OMEGA]
     pruned = 0
     rs = pool.shape[1] // CHUNK
@@ -432,6 +433,9 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 continue
             b_par[nb] = h; b_kind[nb] = FOLLOW; b_w[nb] = w; b_s[nb] = e % STRIDE
             b_count[nb] = 1; b_x[nb] = x; b_y[nb] = y
+            if top_n:  # the follow's position, written while the row is in cache (see _materialise)
+                hdr[row, H_PV] = w
+                hdr[row, H_PR] = e % STRIDE
             if use_feat:
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
@@ -549,6 +553,13 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
     the blocks placed by a counting sort, O(blocks) instead of a merge sort's
     O(blocks log blocks) — a merge sort of 2 000 blocks costs ~50 us, which was
     half a step at N = 1000."""
+    for b in range(1, nb):  # already in order (a step of follows keeps its parents' order): nothing to sort
+        if b_weight[b] > b_weight[b - 1]:
+            break
+    else:
+        for b in range(nb):
+            order[b] = b
+        return
     if nb <= 16:  # a handful (one row's): a stable insertion sort, nothing allocated
         for i in range(nb):
             b = i
@@ -718,6 +729,13 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     work is written out in the loops or inlined.  From :data:`FAR` parents on,
     both passes prefetch the rows and chunks of the children ahead.
 
+    Under top-N, pass 1 has written each follow's position already, while it
+    had the row in cache (a random row's header here was a cache miss per
+    follow at N = 100 000): a follow is its parent's only candidate, so if
+    the policy drops it, the parent's row is dropped with it, and nothing
+    reads it again.  A full or DST level may end over its cap instead, and
+    must leave the parents as they were, so there this pass writes them.
+
     Tried and slower (N = 20 000, 12.4 s against 10.6 s): one pass, parent by
     parent, each parent's copies made and written while its row is in cache.
     """
@@ -725,6 +743,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     bi, scr, _fp, _wk, bf, b_pair = _block_views(bl_i, bl_f, ip)
     r, d = ip[IP_R], ip[IP_D]
     multigraph, use_feat, planar = ip[IP_MULTI] != 0, ip[IP_FEAT] != 0, ip[IP_PLANAR] != 0
+    top_n = ip[IP_KEEP] == KEEP_TOP_N
     cur = ip[IP_CUR]
     slot = slots[cur]
     new_slot = slots[1 - cur]
@@ -777,8 +796,9 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         if b_x[b] > widest:  # the block's vertex count is its children's
             widest = b_x[b]
         if kind == FOLLOW:  # its parent's one child: written now, in the parent's row, that no copy reads
-            hdr[src, H_PV] = b_w[b]
-            hdr[src, H_PR] = b_s[b]
+            if not top_n:  # (a top-N step wrote its position when it scored it)
+                hdr[src, H_PV] = b_w[b]
+                hdr[src, H_PR] = b_s[b]
             if use_feat:
                 _assign_features(src, b_w[b], f, b_theta[b], b_lam[b], b_pair[b], hdr[src, H_NV], False, cnt, fsum,
                                  fout, lam, plam, theta)
