@@ -753,15 +753,24 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     busy, free, taken, c_b, c_w, c_s, order, take = scr[0], scr[1], scr[2], scr[3], scr[4], scr[5], scr[6], scr[7]
     rows = hdr.shape[0]
     rs = pool.shape[1] // CHUNK
-    busy[:rows] = 0
+    copying = False  # whether a parent keeps two children or more (a parent's blocks are consecutive)
+    last = -1
     for b in range(nb):
         if take[b] > 0:
-            busy[slot[b_par[b]]] = 1
+            if take[b] > 1 or b_par[b] == last:
+                copying = True
+                break
+            last = b_par[b]
     nfree = 0
-    for q in range(rows - 1, -1, -1):  # popped from the end: rows in ascending order
-        if busy[q] == 0:
-            free[nfree] = q
-            nfree += 1
+    if copying:  # the rows no parent of a kept child holds, for the copies (a random write per parent)
+        busy[:rows] = 0
+        for b in range(nb):
+            if take[b] > 0:
+                busy[slot[b_par[b]]] = 1
+        for q in range(rows - 1, -1, -1):  # popped from the end: rows in ascending order
+            if busy[q] == 0:
+                free[nfree] = q
+                nfree += 1
     taken[:H] = 0
     out = 0
     copies = 0
@@ -775,6 +784,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 prefetch(hdr, r2, 0)
                 prefetch(ctab, r2, 0)
                 prefetch(ctab, r2, ctab.shape[1] - 1)
+                prefetch(pmask, r2, 0)
         if far and i + AHEAD < nb:
             b1 = order[i + AHEAD]
             if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
@@ -873,21 +883,27 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 out += 1
                 k -= 1
     for i in range(out):  # pass 3b: each join or new vertex from its row's own (its parent's) contents
-        if far and i + 2 * AHEAD < out and c_b[i + 2 * AHEAD] >= 0:  # the rows and chunks of the children ahead
-            prefetch(hdr, new_slot[i + 2 * AHEAD], 0)  # (see .prefetch)
+        if far and i + 3 * AHEAD < out and c_b[i + 3 * AHEAD] >= 0:  # the rows, chunk tables and chunks of the
+            prefetch(hdr, new_slot[i + 3 * AHEAD], 0)  # children ahead, a stage each (see .prefetch)
+        if far and i + 2 * AHEAD < out and c_b[i + 2 * AHEAD] >= 0:
+            h2 = new_slot[i + 2 * AHEAD]
+            v2 = hdr[h2, H_PV]
+            w2 = c_w[i + 2 * AHEAD] if b_kind[c_b[i + 2 * AHEAD]] == JOIN else hdr[h2, H_NV]
+            prefetch(ctab, h2, v2 >> 3)
+            prefetch(ctab, h2, w2 >> 3)
+            prefetch(pmask, h2, v2 // PBITS)
+            prefetch(pmask, h2, w2 // PBITS)
         if far and i + AHEAD < out and c_b[i + AHEAD] >= 0:
             h1 = new_slot[i + AHEAD]
             v1 = hdr[h1, H_PV]
             c1 = ctab[h1, v1 >> 3] & CHUNK_ID
             prefetch(pool, c1, 0)  # the whole chunk: a shared one is copied
             prefetch(pool, c1, pool.shape[1] - 1)
-            prefetch(pmask, h1, v1 // PBITS)
-            if b_kind[c_b[i + AHEAD]] == JOIN:
-                w1 = c_w[i + AHEAD]
-                c1 = ctab[h1, w1 >> 3] & CHUNK_ID
+            w1 = c_w[i + AHEAD] if b_kind[c_b[i + AHEAD]] == JOIN else hdr[h1, H_NV]  # the other vertex written
+            if w1 >> 3 != v1 >> 3 and (w1 & 7 != 0 or b_kind[c_b[i + AHEAD]] == JOIN):  # (a new vertex at 8k: a
+                c1 = ctab[h1, w1 >> 3] & CHUNK_ID  # fresh chunk)
                 prefetch(pool, c1, 0)
                 prefetch(pool, c1, pool.shape[1] - 1)
-                prefetch(pmask, h1, w1 // PBITS)
             n1 = ip[IP_NFREE] - 1 - AHEAD  # a chunk the children ahead may be given (the stack's top)
             if n1 >= 0:
                 prefetch(pool, cm[1, n1], 0)
