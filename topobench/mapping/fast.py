@@ -128,6 +128,20 @@ def _rec(ctab, h, v, rs):
 
 
 @njit(cache=True, inline="always")
+def _port(pr, r, dv):
+    """``(pr + r) % dv``, the port ``r`` clockwise from ``pr`` at a vertex of degree
+    ``dv``, mostly without a division (~4 ns, twice per parent in pass 1): an
+    action is less than the robot's degree, which every held vertex has, so
+    one subtraction does; anything else takes the remainder."""
+    t = pr + r
+    if t >= dv:
+        t -= dv
+    if t < 0 or t >= dv:
+        t %= dv
+    return t
+
+
+@njit(cache=True, inline="always")
 def _pend(pool, ctab, h, u, du, rs):
     c, o = _rec(ctab, h, u, rs)
     n = 0
@@ -394,21 +408,22 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     nb = 0
     far = H >= FAR
     for h in range(H):
-        if far and h + 3 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
-            prefetch(hdr, slot[h + 3 * AHEAD], 0)
+        if far and h + 4 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
+            prefetch(hdr, slot[h + 4 * AHEAD], 0)
+        if far and h + 3 * AHEAD < H:  # the whole chunk table: the neighbours' entries too
+            r2 = slot[h + 3 * AHEAD]
+            prefetch(ctab, r2, 0)
+            prefetch(ctab, r2, ctab.shape[1] - 1)
         if far and h + 2 * AHEAD < H:
-            r2 = slot[h + 2 * AHEAD]
-            prefetch(ctab, r2, hdr[r2, H_PV] >> 3)
-        if far and h + AHEAD < H:
-            r1 = slot[h + AHEAD]
+            r1 = slot[h + 2 * AHEAD]
             v1 = hdr[r1, H_PV]
             prefetch(pool, ctab[r1, v1 >> 3] & CHUNK_ID, (v1 & 7) * rs)
-        if far and h + AHEAD // 2 < H:  # the vertices the robot's port leads to, or its neighbours
-            r1 = slot[h + AHEAD // 2]
+        if far and h + AHEAD < H:  # the vertices the robot's port leads to, or its neighbours
+            r1 = slot[h + AHEAD]
             v1 = hdr[r1, H_PV]
             c1, o1 = _rec(ctab, r1, v1, rs)
             d1 = pool[c1, o1]
-            e1 = pool[c1, o1 + 1 + (hdr[r1, H_PR] + r) % d1]
+            e1 = pool[c1, o1 + 1 + _port(hdr[r1, H_PR], r, d1)]
             if e1 >= 0:
                 u1 = e1 // STRIDE
                 prefetch(pool, ctab[r1, u1 >> 3] & CHUNK_ID, (u1 & 7) * rs)
@@ -422,7 +437,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         v = hdr[row, H_PV]
         cv, ov = _rec(ctab, row, v, rs)
         dv = pool[cv, ov]
-        p = (hdr[row, H_PR] + r) % dv
+        p = _port(hdr[row, H_PR], r, dv)
         e = pool[cv, ov + 1 + p]
         x = hdr[row, H_NV]
         y = hdr[row, H_NP]
@@ -823,7 +838,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             v = hdr[src, H_PV]
             cv, ov = _rec(ctab, src, v, rs)
             dv = pool[cv, ov]
-            p = (hdr[src, H_PR] + r) % dv
+            p = _port(hdr[src, H_PR], r, dv)
             if b_w[b] < 0:
                 w_lo = 0
                 w_hi = hdr[src, H_NV]
@@ -919,7 +934,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         cv = _own(pool, ctab, cm, ip, h, v >> 3)
         ov = (v & 7) * rs
         dv = pool[cv, ov]
-        p = (hdr[h, H_PR] + r) % dv
+        p = _port(hdr[h, H_PR], r, dv)
         if kind == NEW:
             x = hdr[h, H_NV]
             if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
