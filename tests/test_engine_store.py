@@ -9,6 +9,7 @@ compaction change nothing the engine answers.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -386,3 +387,70 @@ def test_compaction_keeps_a_top_n_stores_rows_and_shrinks_a_full_trees():
         assert eng.export() == before
         assert eng.store.rows == (rows if kept else len(eng) + len(eng) // 4)
         _check_chunks(eng)
+
+
+# --- chunks given back by sweeps, and what a step must leave alone ------------------
+
+def test_sweeps_give_back_the_chunks_of_dropped_rows_and_abandoned_copies():
+    """HMA n = 16 along a 300-step walk: every step drops parents and copies
+    shared chunks, and no count says when a chunk is free, so the free stack
+    runs short again and again.  Each time a sweep gives back what no kept row
+    names, and the store never grows past twice its first 64 chunks (had a
+    sweep given back nothing, each shortage would have grown it by a quarter
+    at least: 64 * 1.25 ** 10 > 590)."""
+    from topobench.mapping.fast import IP_SWEEPS
+
+    world = generate("delaunay", 4, n=14, ratio=1.4)
+    _, obs, acts = random_log(world, 300, 4)
+    pol = Policy(n=16)
+    eng, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
+    most = 0
+    for a, o in zip(acts, obs[1:]):
+        eng.step(a, o.degree, None)
+        ref.step(a, o.degree, None)
+        most = max(most, eng.store.chunks)
+        _check_row_masks(eng)
+    assert len(eng) > 0 and eng.export() == ref.export()
+    assert int(eng._ip[IP_SWEEPS]) >= 10 and most <= 128
+    _check_chunks(eng)
+
+
+def test_a_level_over_its_cap_leaves_the_held_set_as_it_was():
+    """A full tree refused for its cap raises before anything is written: the
+    held set is the one before the step (the reference engine keeps it too),
+    so a follow's position is written early only under top-N."""
+    from topobench.errors import TreeTooLargeError
+
+    world = generate("delaunay", 3, n=12, ratio=1.4)
+    _, obs, acts = random_log(world, 60, 3)
+    pol = Policy(keep=KEEP_ALL, cap=300)
+    eng, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
+    for a, o in zip(acts, obs[1:]):
+        before = eng.export()
+        try:
+            eng.step(a, o.degree, None)
+        except TreeTooLargeError:
+            with pytest.raises(TreeTooLargeError):
+                ref.step(a, o.degree, None)
+            break
+        ref.step(a, o.degree, None)
+    else:
+        pytest.fail("the tree never passed its cap")
+    assert eng.export() == before == ref.export()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), turn=st.integers(-9, 40))
+def test_any_turn_counts_clockwise_as_the_reference_engine(seed, turn):
+    """The port ``r`` clockwise from the entry port is ``(entry + r) % degree``
+    for any integer ``r``, the fast engine's subtraction included (an action
+    past the degree or below zero is refused before it reaches an engine, but
+    the engine still answers as the reference one does)."""
+    world = generate("delaunay", seed, n=10, ratio=1.5)
+    _, obs, acts = random_log(world, 12, seed)
+    pol = Policy(n=50)
+    eng, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
+    for i, (a, o) in enumerate(zip(acts, obs[1:])):
+        r = turn if i == len(acts) // 2 else a
+        assert eng.step(r, o.degree, None) == ref.step(r, o.degree, None)
+        assert eng.export() == ref.export()
