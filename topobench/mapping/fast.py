@@ -569,7 +569,7 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
     O(blocks log blocks) — a merge sort of 2 000 blocks costs ~50 us, which was
     half a step at N = 1000."""
     for b in range(1, nb):  # already in order (a step of follows keeps its parents' order): nothing to sort
-        if b_weight[b] > b_weight[b - 1]:
+        if not b_weight[b] <= b_weight[b - 1]:  # (a NaN is left to the sort, as before)
             break
     else:
         for b in range(nb):
@@ -740,8 +740,9 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     unchanged until its own child's turn), a shared chunk made the row's own
     before it is written.  The caller has checked that the store has a row per
     kept candidate and two free chunks for each.  Helpers with many array
-    arguments cost ~160 ns a call here (reference counts), so the per-child
-    work is written out in the loops or inlined.  From :data:`FAR` parents on,
+    arguments cost ~160 ns a call here when views counted references (see
+    :mod:`.carve`), so the per-child work is written out in the loops or
+    inlined.  From :data:`FAR` parents on,
     both passes prefetch the rows and chunks of the children ahead.
 
     Under top-N, pass 1 has written each follow's position already, while it
