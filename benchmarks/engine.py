@@ -23,7 +23,24 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-The latest figures (2026-12-17, night, one full run 22:05-22:11 at load ~1:
+The latest figures (2026-12-18, 00:32-00:38, one full run at load ~1; the
+chunks' reference counts replaced by an ownership bit in the chunk table and
+a sweep when free chunks run short, a top-N follow's position written in
+pass 1, blocks already in order not sorted, no free-row scan in a step
+without copies, deeper prefetch chains, the port clockwise without a
+division): 1. 10.8x (1.815 s -> 0.168 s); 2. 22.5 s CPU, 71 MB; 3. 890 and
+736 bytes; 4. 1.6 us (baseline 46.9); 5. 5.7x (6.81 s -> 1.18 s) and 3.6x
+(54.18 s -> 14.99 s).  Step by step at N = 100 000 (one run each, same
+tree otherwise): 37.2 s -> 29.2 s with the ownership bit (a copied row's
+chunk counts and a dropped row's were a random cache line per chunk: a copy
+cost ~290 ns, ~110 after), 25.6 s once the store grew its chunks only when a
+sweep could not make room (the first rule, room for half the live chunks
+more, had put 1 619 bytes per hypothesis at N = 1000's peak), 23.4 s with
+the follows' positions and the sort skipped, 21.6 s with the prefetch chains
+and the subtraction.  Tried and not kept: AHEAD = 12 (22.6 s against 21.6);
+prefetching the rows a copy reads and writes in pass 3a (1.00x, A/B).
+
+The night's figures (2026-12-17, one full run 22:05-22:11 at load ~1:
 the kernels' arrays borrowed views without reference counts, the passes
 given the buffers, no type dispatch from ``step``; the floor interleaved,
 least of 10): 1. 8.3x (2.171 s -> 0.262 s); 2. 58.0 s CPU, 69 MB; 3. 890 and

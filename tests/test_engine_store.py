@@ -185,7 +185,7 @@ def test_a_copied_child_shares_its_parents_chunks_until_it_writes():
 def test_children_share_the_chunks_they_do_not_write():
     """Along a walk at N = 200 the held models name more chunks than are
     stored: each copied child wrote one or two of its parent's, and shares the
-    rest (and the chunk counts stay exact, see ``_check_chunks``)."""
+    rest (and the chunk bookkeeping stays exact, see ``_check_chunks``)."""
     world = generate("delaunay", 3, n=30, ratio=1.2)
     _, obs, acts = random_log(world, 80, 3)
     eng = FastEngine(Policy(n=200), obs[0].degree, None)
@@ -216,7 +216,7 @@ def test_a_parent_without_kept_children_gives_its_chunks_back():
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), n=st.sampled_from([2, 7, 40]), steps=st.integers(5, 50),
        sigma=st.sampled_from([None, 6.0]))
-def test_chunk_counts_stay_exact_along_random_walks(seed, n, steps, sigma):
+def test_chunk_bookkeeping_stays_exact_along_random_walks(seed, n, steps, sigma):
     world = generate("delaunay", seed, n=12, ratio=1.3)
     _, obs, acts = random_log(world, steps, seed, sigma=sigma)
     pol = Policy(n=n, use_features=sigma is not None)
@@ -325,21 +325,27 @@ def test_a_manager_run_on_a_whole_log_equals_the_online_run(seed, n, steps, reco
     assert offline.peak_bytes >= online.peak_bytes > 0
 
 
-def test_levels_past_far_are_prefetched_and_answer_as_the_reference_engine():
-    """At N = 6 000 on a dense 20-node world the levels pass FAR parents, where
-    scoring, releasing and materialising prefetch the rows and chunks of the
-    parents ahead (reads of other rows' headers and chunk tables): the ranked
-    set still equals the reference engine's, and the chunk counts stay exact."""
-    world = generate("delaunay", 2, n=20, ratio=2.0)
-    _, obs, acts = random_log(world, 30, 2)
-    pol = Policy(n=6000)
+def _step_both(pol: Policy, obs: list, acts: list, before=lambda eng: None) -> tuple[FastEngine, ReferenceEngine]:
+    """The fast and the reference engine stepped together along a log (features off),
+    ``before(fast)`` called before each step."""
     fast, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
-    widest_level = 0
     for a, o in zip(acts, obs[1:]):
-        widest_level = max(widest_level, len(fast))
+        before(fast)
         fast.step(a, o.degree, None)
         ref.step(a, o.degree, None)
-    assert widest_level >= FAR and len(fast) == 6000
+    return fast, ref
+
+
+def test_levels_past_far_are_prefetched_and_answer_as_the_reference_engine():
+    """At N = 6 000 on a dense 20-node world the levels pass FAR parents, where
+    scoring and materialising prefetch the rows and chunks of the
+    parents ahead (reads of other rows' headers and chunk tables): the ranked
+    set still equals the reference engine's, and the chunk bookkeeping stays exact."""
+    world = generate("delaunay", 2, n=20, ratio=2.0)
+    _, obs, acts = random_log(world, 30, 2)
+    levels: list[int] = []
+    fast, ref = _step_both(Policy(n=6000), obs, acts, lambda eng: levels.append(len(eng)))
+    assert max(levels) >= FAR and len(fast) == 6000
     assert fast.export() == ref.export()
     _check_chunks(fast)
 
@@ -402,14 +408,14 @@ def test_sweeps_give_back_the_chunks_of_dropped_rows_and_abandoned_copies():
 
     world = generate("delaunay", 4, n=14, ratio=1.4)
     _, obs, acts = random_log(world, 300, 4)
-    pol = Policy(n=16)
-    eng, ref = FastEngine(pol, obs[0].degree, None), ReferenceEngine(pol, obs[0].degree, None)
-    most = 0
-    for a, o in zip(acts, obs[1:]):
-        eng.step(a, o.degree, None)
-        ref.step(a, o.degree, None)
-        most = max(most, eng.store.chunks)
+    chunks: list[int] = []
+
+    def watch(eng: FastEngine) -> None:
+        chunks.append(eng.store.chunks)
         _check_row_masks(eng)
+
+    eng, ref = _step_both(Policy(n=16), obs, acts, watch)
+    most = max(chunks + [eng.store.chunks])
     assert len(eng) > 0 and eng.export() == ref.export()
     assert int(eng._ip[IP_SWEEPS]) >= 10 and most <= 128
     _check_chunks(eng)
