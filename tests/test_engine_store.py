@@ -460,3 +460,31 @@ def test_any_turn_counts_clockwise_as_the_reference_engine(seed, turn):
         r = turn if i == len(acts) // 2 else a
         assert eng.step(r, o.degree, None) == ref.step(r, o.degree, None)
         assert eng.export() == ref.export()
+
+
+def test_the_chunks_follow_a_collapsing_set_down():
+    """LBE to edge coverage on a 50-node world at N = 1000 (``benchmarks/engine.py``'s
+    log): the set fills (over 6 000 chunks), collapses and fills again, and
+    ends at a few dozen models held through hundreds of steps of follows,
+    which take no chunk, so no shortage ever sweeps.  Garbage is on no free
+    stack until a sweep; a sweep every OVERSIZED_STEPS steps keeps the
+    store's test of what is live true, so it still gives its chunks back, each
+    time compacted to those its rows name and a quarter."""
+    from topobench.harness.trial import record_walk
+    from topobench.protocols import TrialSpec
+
+    log = record_walk(TrialSpec(world="paper-50-1.2:3", strategy="lbe", strategy_options={"p": 0.99},
+                                stop="cover", seed=3))
+    eng = FastEngine(Policy(n=1000), log.observations[0].degree, None)
+    peak, shrinks = 0, 0
+    for a, o in zip(log.actions, log.observations[1:]):
+        before = eng.store.chunks
+        eng.step(a, o.degree, None)
+        peak = max(peak, eng.store.chunks)
+        if eng.store.chunks < before // 2:
+            named = int((_references(eng) > 0).sum())
+            assert eng.store.chunks <= named + named // 4 + 2
+            shrinks += 1
+    assert peak > 6000 and shrinks >= 3
+    assert 0 < len(eng) < 100 and eng.store.chunks < 1000
+    _check_chunks(eng)

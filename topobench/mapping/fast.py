@@ -1131,6 +1131,10 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     ip[IP_PHASE] = 0
     _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f)
     ip[IP_STEP] += 1
+    if ip[IP_STEP] % OVERSIZED_STEPS == 0:  # garbage counts as live until a sweep: one every so often keeps
+        kept = scr[0]  # the test below true, so the chunks follow the held set down as they did when counted
+        kept[: ip[IP_H]] = 1
+        _sweep(s64, s32, sf, bl_i)
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
@@ -1452,7 +1456,7 @@ class FastEngine:
             # row is kilobytes of pair dispersions to copy each time it regrows.
             width = _round_up(int(ip[IP_WIDEST]) + 5)
             vcap = width if st.vcap > 2 * width else st.vcap
-            live = st.chunks - int(ip[IP_NFREE])
+            live = len(st.named(st.slot))  # (the free stack does not hold the garbage of the last sweep)
             rows = st.rows if self._top_n else max(H + H // 4, 1)
             self._resize(rows, vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
         st = self.store
