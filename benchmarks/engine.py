@@ -30,7 +30,11 @@ pass 1, blocks already in order not sorted, no free-row scan in a step
 without copies, deeper prefetch chains, the port clockwise without a
 division): 1. 10.8x (1.815 s -> 0.168 s); 2. 22.5 s CPU, 71 MB; 3. 890 and
 736 bytes; 4. 1.6 us (baseline 46.9); 5. 5.7x (6.81 s -> 1.18 s) and 3.6x
-(54.18 s -> 14.99 s).  Step by step at N = 100 000 (one run each, same
+(54.18 s -> 14.99 s).  Then a sweep every OVERSIZED_STEPS steps (so that
+garbage does not count as live and a collapsed set's chunks are given back),
+``--only 2,3`` at 00:51: 2. 22.4 s, 69 MB; 3. 890 and 773 bytes.  A/B in one
+process against the night's tree (76a7bbe, ``engine_ab.py --n 100000
+--repeats 2``): 37.27 s -> 22.41 s, 1.66x.  Step by step at N = 100 000 (one run each, same
 tree otherwise): 37.2 s -> 29.2 s with the ownership bit (a copied row's
 chunk counts and a dropped row's were a random cache line per chunk: a copy
 cost ~290 ns, ~110 after), 25.6 s once the store grew its chunks only when a
