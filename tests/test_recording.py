@@ -151,7 +151,7 @@ def test_a_trial_killed_for_time_leaves_a_valid_recording_with_its_metrics(tmp_p
     rrd = tmp_path / "slow.rrd"
     r = run_cli("run", "--world", "scale-100-1.2:0", "--manager-option", "n=100000", "--time-limit", "3",
                 "--record", str(rrd), "--json")
-    assert r.code == 1 and r.json()["status"] == "timeout", r.err
+    assert r.code == 1 and r.json()["status"] == "timeout", r.out + r.err  # (the result's reason, if not)
     verify = _rerun("rrd", "verify", str(rrd))
     assert verify.returncode == 0, verify.stderr
     held = _scalars(rrd, "held")
