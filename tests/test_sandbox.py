@@ -243,6 +243,31 @@ def test_kill_others_keeps_only_the_command(tmp_path: Path, mode: str) -> None:
 
 
 @pytest.mark.parametrize("mode", MODES)
+def test_kill_others_waits_for_a_process_still_dying(tmp_path: Path, mode: str, monkeypatch) -> None:
+    """A SIGKILLed process with a large address space takes a while to go (longer on
+    a loaded machine).  Rounds that find only processes already signalled are
+    not a fork bomb racing the kills: the sandbox, its command included, lives on
+    (counting them, the loop gave up after 100 or 200 rounds and killed it all:
+    a trial killed for its time then looked like one that killed its zygote)."""
+    require(mode)
+    ghost = sandbox.Proc(pid=2**22 + 7, ppid=1, pgrp=1, session=1, state="R", threads=1, rss_bytes=0, start=1)
+    with Run(tmp_path, mode, ESCAPERS) as run:
+        run.wait_for("spawned")
+        real_members, real_kill = run.box._members, sandbox.sigkill
+        rounds = {"n": 0}
+
+        def members(full_scan: bool = False) -> list:
+            rounds["n"] += 1
+            return real_members(full_scan) + ([ghost] if rounds["n"] <= 400 else [])  # dying for 400 rounds
+
+        monkeypatch.setattr(run.box, "_members", members)
+        monkeypatch.setattr(sandbox, "sigkill", lambda pid, *sig: None if pid == ghost.pid else real_kill(pid, *sig))
+        assert run.box.kill_others() is True
+        assert rounds["n"] > 400 and run.box.poll() is None
+        assert pids_with(run.token, programs_only=True) == [run.box.pid]
+
+
+@pytest.mark.parametrize("mode", MODES)
 def test_a_fork_bomb_is_stopped_by_the_process_budget(tmp_path: Path, mode: str) -> None:
     require(mode)
     code = """

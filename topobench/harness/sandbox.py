@@ -108,6 +108,39 @@ AS_HEADROOM_MB = 1024
 MARKER_ENV = "TOPOBENCH_SANDBOX_ID"
 
 
+#: how long a round of kills waits for processes it has signalled to die: a SIGKILLed process with a large
+#: address space takes a while to go (its memory is freed first), longer on a loaded machine
+DYING_S = 5.0
+
+
+class _Dying:
+    """The rounds of a kill loop: SIGKILL whatever is found, until nothing is.  A
+    round that finds a process not signalled before counts against the loop's
+    limit (a fork bomb racing the kills: then the whole sandbox goes); a round
+    that finds only processes already signalled and still dying does not, up to
+    :data:`DYING_S`.  Counting those too made a trial killed for its time on a
+    loaded machine look like one that killed its own zygote (status ``error``,
+    seen in fresh-clone CI runs): the loop gave up on the dying child and
+    killed the whole sandbox, zygote and all."""
+
+    def __init__(self) -> None:
+        self.signalled: set[tuple[int, int]] = set()
+        self.racing = 0
+        self.deadline = time.monotonic() + DYING_S
+
+    def waiting(self, racing_rounds: int) -> bool:
+        """Whether the loop goes on: fewer racing rounds than ``racing_rounds``, time left."""
+        return self.racing < racing_rounds and time.monotonic() < self.deadline
+
+    def killed(self, procs: list[Proc]) -> None:
+        """SIGKILL ``procs`` (this round's finds); a new one makes the round a racing one."""
+        if any((p.pid, p.start) not in self.signalled for p in procs):
+            self.racing += 1
+        for p in procs:
+            sigkill(p.pid)
+            self.signalled.add((p.pid, p.start))
+
+
 @dataclass(frozen=True)
 class SandboxSpec:
     """What a sandbox is and how much it may use.
@@ -790,12 +823,12 @@ class Sandboxed:
         keep = {self._top.pid} | ({spare} if spare is not None else set())
         if self._init is not None:
             keep.add(self._init.pid)
-            for _ in range(100):
+            dying = _Dying()
+            while dying.waiting(racing_rounds=100):
                 others = [p for p in self._members() if p.pid not in keep]
                 if not others:
                     return True
-                for p in others:
-                    sigkill(p.pid)
+                dying.killed(others)
                 time.sleep(0.001)
         elif self._kill_process_members(keep=frozenset(keep)):
             return True
@@ -806,15 +839,15 @@ class Sandboxed:
         """Process mode: SIGKILL the group and every process found, until none is
         found twice in a row.  True when only the processes ``keep`` (if any) are left."""
         quiet = 0
-        for _ in range(200):
+        dying = _Dying()
+        while dying.waiting(racing_rounds=200):
             if not keep and self._top is not None and self._top.pgrp != os.getpgrp():
                 try:
                     os.killpg(self._top.pgrp, signal.SIGKILL)  # its own group: it leads a new session
                 except (ProcessLookupError, PermissionError):
                     pass
             others = [p for p in self._members(full_scan=True) if p.pid not in keep]
-            for p in others:
-                sigkill(p.pid)
+            dying.killed(others)
             quiet = 0 if others else quiet + 1
             if quiet >= 2:
                 return True
