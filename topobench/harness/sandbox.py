@@ -123,14 +123,14 @@ class _Dying:
     seen in fresh-clone CI runs): the loop gave up on the dying child and
     killed the whole sandbox, zygote and all."""
 
-    def __init__(self) -> None:
+    def __init__(self, racing_rounds: int) -> None:
         self.signalled: set[tuple[int, int]] = set()
-        self.racing = 0
+        self.racing, self.racing_rounds = 0, racing_rounds
         self.deadline = time.monotonic() + DYING_S
 
-    def waiting(self, racing_rounds: int) -> bool:
-        """Whether the loop goes on: fewer racing rounds than ``racing_rounds``, time left."""
-        return self.racing < racing_rounds and time.monotonic() < self.deadline
+    def waiting(self) -> bool:
+        """Whether the loop goes on: fewer racing rounds than its limit, and time left."""
+        return self.racing < self.racing_rounds and time.monotonic() < self.deadline
 
     def killed(self, procs: list[Proc]) -> None:
         """SIGKILL ``procs`` (this round's finds); a new one makes the round a racing one."""
@@ -823,8 +823,8 @@ class Sandboxed:
         keep = {self._top.pid} | ({spare} if spare is not None else set())
         if self._init is not None:
             keep.add(self._init.pid)
-            dying = _Dying()
-            while dying.waiting(racing_rounds=100):
+            dying = _Dying(racing_rounds=100)
+            while dying.waiting():
                 others = [p for p in self._members() if p.pid not in keep]
                 if not others:
                     return True
@@ -839,8 +839,8 @@ class Sandboxed:
         """Process mode: SIGKILL the group and every process found, until none is
         found twice in a row.  True when only the processes ``keep`` (if any) are left."""
         quiet = 0
-        dying = _Dying()
-        while dying.waiting(racing_rounds=200):
+        dying = _Dying(racing_rounds=200)
+        while dying.waiting():
             if not keep and self._top is not None and self._top.pgrp != os.getpgrp():
                 try:
                     os.killpg(self._top.pgrp, signal.SIGKILL)  # its own group: it leads a new session

@@ -230,7 +230,7 @@ def _own(pool, ctab, cm, ip, h, k):
 
 
 @njit(cache=True)
-def _sweep(s64, s32, sf, bl_i):
+def _sweep(s64, s32, sf, bl_i, bl_f):
     """Give back every chunk that no kept parent names (``scr[0][h]`` set for a
     parent with a kept child): mark the named ones in ``cm[0]``, then stack the
     rest on ``cm[1]`` in descending order, so that they are popped in ascending
@@ -238,10 +238,9 @@ def _sweep(s64, s32, sf, bl_i):
     no reference counts (see :data:`OWNED`): a dropped row or an abandoned
     shared chunk costs nothing until the free stack runs short, and then one
     pass over the kept rows' chunk tables returns all of them at once."""
-    s64, s32, sf, bl_i = borrow(s64), borrow(s32), borrow(sf), borrow(bl_i)
+    s64, s32, sf, bl_i, bl_f = borrow(s64), borrow(s32), borrow(sf), borrow(bl_i), borrow(bl_f)
     ip, slots, hdr, ctab, cm, _cnt, _fsum, _fout, _lam, _plam, _theta = _store_views(s64, s32, sf)
-    shi, _shf = _block_shapes(ip)
-    scr, _ = _cut(bl_i, _size(shi[0]), shi[1])
+    _bi, scr, _fp, _wk, _bf, _pair = _block_views(bl_i, bl_f, ip)
     kept = scr[0]
     slot = slots[ip[IP_CUR]]
     H = ip[IP_H]
@@ -1123,7 +1122,7 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             for b in range(nb):
                 if take[b] > 0:
                     kept[bi[0, b]] = 1
-            _sweep(s64, s32, sf, bl_i)
+            _sweep(s64, s32, sf, bl_i, bl_f)
     total, nb = ip[IP_TOTAL], ip[IP_NB]
     if total > hdr.shape[0] or ip[IP_NEED] > ip[IP_NFREE]:
         ip[IP_PHASE] = 1
@@ -1134,7 +1133,7 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     if ip[IP_STEP] % OVERSIZED_STEPS == 0:  # garbage counts as live until a sweep: one every so often keeps
         kept = scr[0]  # the test below true, so the chunks follow the held set down as they did when counted
         kept[: ip[IP_H]] = 1
-        _sweep(s64, s32, sf, bl_i)
+        _sweep(s64, s32, sf, bl_i, bl_f)
     width = ((ip[IP_WIDEST] + 5 + 7) // 8) * 8  # the widest model, room for its next vertex, rounded
     chunks = pool.shape[0]
     live = chunks - ip[IP_NFREE]
@@ -1268,8 +1267,9 @@ class Store:
         to ``dcap`` and ``chunks`` chunks (default: as many); returns it and its
         free chunk count.  ``held``: the rows in rank order.  ``compact``: the
         held rows only, gathered in rank order (``rows`` may be as few as the
-        held ones), and the live chunks only, renumbered; else every row and
-        chunk where it was."""
+        held ones), and the live chunks only (those the held rows name),
+        renumbered, with room for a quarter more; else every row and chunk
+        where it was."""
         n = len(held) if compact else self.rows
         src = held if compact else slice(None)
         ov, od = min(self.vcap, vcap), self.dcap
@@ -1277,7 +1277,10 @@ class Store:
         sf = self.sf if same_rows else None
         if compact or dcap != od:
             live = self.named(held) if compact else np.arange(self.chunks)
-            chunks = max(chunks or 0, len(live)) if compact else max(chunks or self.chunks, self.chunks)
+            if compact:  # the free stack does not hold the garbage since the last sweep: the named ones are live
+                chunks = max(chunks or 0, len(live) + len(live) // 4 + 2)
+            else:
+                chunks = max(chunks or self.chunks, self.chunks)
             new = Store(rows, vcap, dcap, self.m, chunks, sf)
             renumber = np.zeros(self.chunks, np.int32)
             renumber[live] = np.arange(len(live), dtype=np.int32)
@@ -1456,9 +1459,8 @@ class FastEngine:
             # row is kilobytes of pair dispersions to copy each time it regrows.
             width = _round_up(int(ip[IP_WIDEST]) + 5)
             vcap = width if st.vcap > 2 * width else st.vcap
-            live = len(st.named(st.slot))  # (the free stack does not hold the garbage of the last sweep)
             rows = st.rows if self._top_n else max(H + H // 4, 1)
-            self._resize(rows, vcap, st.dcap, compact=True, chunks=live + live // 4 + 2)
+            self._resize(rows, vcap, st.dcap, compact=True)  # chunks: those the held rows name, and a quarter
         st = self.store
         use_feat = bool(st.m)
         maxb = H * ((st.vcap + 1) if use_feat else 2)
@@ -1475,7 +1477,7 @@ class FastEngine:
         nothing else."""
         H = int(self._ip[IP_H])
         self._blocks.views[1][0, :H] = 1  # every held row counts as kept
-        _sweep(self.store.s64, self.store.s32, self.store.sf, self._blocks.i)
+        _sweep(self.store.s64, self.store.s32, self.store.sf, self._blocks.i, self._blocks.f)
 
     def _bind(self, ip: np.ndarray) -> None:
         """Take ``ip`` (a new store's) as the engine's state, and a ``memoryview`` of it, through which
