@@ -231,10 +231,12 @@ def test_chunk_bookkeeping_stays_exact_along_random_walks(seed, n, steps, sigma)
 
 def _check_row_masks(eng: FastEngine) -> None:
     """Each held row's own pending mask (``pmask``) has a bit set for exactly
-    its vertices with a pending port (bits past the model are never read)."""
-    from topobench.mapping.fast import PBITS, PENDING
+    its vertices with a pending port (bits past the model are never read), and
+    its header's copy of the robot vertex's record equals that record."""
+    from topobench.mapping.fast import H_PV, H_TPD, PBITS, PENDING
 
     st = eng.store
+    rs = st.dcap + 1
     for row in eng.slot:
         nv = int(st.hdr[row, 0])
         recs = st.records(int(row), nv)
@@ -243,6 +245,8 @@ def _check_row_masks(eng: FastEngine) -> None:
         v = np.arange(nv)
         bits = (st.pmask[row, v // PBITS].astype(np.int64) >> (v % PBITS)) & 1
         assert np.array_equal(bits.astype(bool), has_pending), (int(row), bits, has_pending)
+        robot = recs[int(st.hdr[row, H_PV])].tolist()
+        assert st.hdr[row, H_TPD + rs : H_TPD + 2 * rs].tolist() == robot, (int(row), robot)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -270,6 +274,34 @@ def test_row_pending_masks_match_the_records_along_random_walks(seed, n, steps, 
         _check_row_masks(eng)
     if ref is not None:
         assert eng.export() == ref.export()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), steps=st.integers(1, 60), keep=st.sampled_from(["hma", "dst", "full"]),
+       multigraph=st.booleans())
+def test_the_robot_records_in_the_headers_follow_every_policy(seed, steps, keep, multigraph):
+    """The header's copy of the robot vertex's record (what pass 1 reads in place
+    of the chunk) equals the record after every step: written in pass 1 for a
+    top-N follow, in pass 3 for a full or DST one and for every join and new
+    vertex, carried by copies and through a wider degree layout (the first
+    vertex's degree sets the records' width, and a walk that reaches a vertex
+    of a higher degree widens them).  The ranked set is the reference
+    engine's."""
+    from topobench.mapping.policy import KEEP_DST
+
+    world = generate("delaunay", seed, n=12, ratio=1.4)
+    _, obs, acts = random_log(world, steps, seed)
+    pol = {"hma": Policy(n=20, multigraph=multigraph), "full": Policy(keep=KEEP_ALL, multigraph=multigraph),
+           "dst": Policy(keep=KEEP_DST, gamma=1.1, c=1.0, multigraph=multigraph)}[keep]
+    eng = FastEngine(pol, obs[0].degree, None)
+    ref = ReferenceEngine(pol, obs[0].degree, None)
+    for a, o in zip(acts, obs[1:]):
+        if not len(eng) or len(eng) > 500:
+            break
+        eng.step(a, o.degree, None)
+        ref.step(a, o.degree, None)
+        _check_row_masks(eng)
+    assert eng.export() == ref.export()
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -6,7 +6,8 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
 * ``hdr[h]`` — vertex and pending-gateway counts, the robot's vertex and
   reference port, then ``tpd[k]``: the pending gateways at vertices of degree
   ``k``, so the number of join candidates of a row costs O(degree^2), not a
-  pass over the model;
+  pass over the model; then a copy of the robot vertex's record
+  (:func:`_load_rec`); a row is a 64-byte cache line at degrees up to 5;
 * the model's ports live in *chunks* of eight vertex records shared between
   rows (copy on write): ``ctab[h, k]`` names the chunk that holds vertices
   ``8k .. 8k+7`` of row ``h``; a record is the vertex's degree, then for each
@@ -101,7 +102,9 @@ FAR = 4096  #: levels of fewer parents are read from cache: prefetching them onl
 OWNED = 1 << 30
 CHUNK_ID = OWNED - 1
 PBITS = 32  #: vertices per word of a row's pending mask (``pmask``, uint32 words: 4 bytes a row per 32 vertices)
-H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4  #: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``
+#: columns of ``hdr``; ``tpd[k]`` is column ``H_TPD + k``, then the robot vertex's record (``rs`` columns from
+#: ``H_TPD + rs``, see :func:`_load_rec`)
+H_NV, H_NP, H_PV, H_PR, H_TPD = 0, 1, 2, 3, 4
 
 # ``ip``: the engine's integer state and the policy's integer settings, read and written by the kernels
 (IP_R, IP_D, IP_MULTI, IP_FEAT, IP_KEEP, IP_N, IP_DSTHELD, IP_CAP, IP_NORM, IP_H, IP_CUR, IP_NFREE,
@@ -152,13 +155,40 @@ def _pend(pool, ctab, h, u, du, rs):
 
 
 @njit(cache=True, inline="always")
-def _is_neighbour(pool, ctab, h, v, dv, w, rs):
-    c, o = _rec(ctab, h, v, rs)
+def _is_neighbour(hdr, h, rs, dv, w):
+    """Whether ``w`` is a neighbour of row ``h``'s robot vertex (of degree ``dv``), from the row's copy of
+    that vertex's record (:func:`_load_rec`)."""
     for q in range(dv):
-        e = pool[c, o + 1 + q]
+        e = hdr[h, H_TPD + rs + 1 + q]
         if e >= 0 and e // STRIDE == w:
             return True
     return False
+
+
+@njit(cache=True, inline="always")
+def _prefetch_vertex(pool, ctab, h, u, rs, table):
+    """Prefetch vertex ``u`` of row ``h``: its chunk-table entry (``table``), or its record (the entry read)."""
+    if table:
+        prefetch(ctab, h, u >> 3)
+    else:
+        prefetch(pool, ctab[h, u >> 3] & CHUNK_ID, (u & 7) * rs)
+
+
+@njit(cache=True, inline="always")
+def _load_rec(hdr, h, pool, c, o, rs):
+    """Copy the record at ``pool[c, o : o + rs]`` (the robot's new vertex) into row ``h``'s header.
+
+    Every parent of every step starts from the robot's vertex: its degree, the
+    port it leaves by and where that leads.  Held in the header, they are read
+    with the row's counts, one cache line, where the record itself is in a
+    chunk named by the chunk table: two more random lines per parent at
+    N = 100 000 (a follow then reads only the chunk of the vertex it reaches,
+    to check its degree and copy its record here).  The pool stays the model;
+    the copy is written wherever the robot moves or its vertex's record
+    changes, and the tests check that it equals the pool's."""
+    b = H_TPD + rs
+    for q in range(rs):
+        hdr[h, b + q] = pool[c, o + q]
 
 
 @njit(cache=True, inline="always")
@@ -406,38 +436,27 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     cov, _ = _cut(wk, o, (m, m))
     nb = 0
     far = H >= FAR
+    R = H_TPD + rs  # the robot vertex's record in the header (see _load_rec)
     for h in range(H):
-        if far and h + 4 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
-            prefetch(hdr, slot[h + 4 * AHEAD], 0)
-        if far and h + 3 * AHEAD < H:  # the whole chunk table: the neighbours' entries too
-            r2 = slot[h + 3 * AHEAD]
-            prefetch(ctab, r2, 0)
-            prefetch(ctab, r2, ctab.shape[1] - 1)
-        if far and h + 2 * AHEAD < H:
-            r1 = slot[h + 2 * AHEAD]
-            v1 = hdr[r1, H_PV]
-            prefetch(pool, ctab[r1, v1 >> 3] & CHUNK_ID, (v1 & 7) * rs)
-        if far and h + AHEAD < H:  # the vertices the robot's port leads to, or its neighbours
-            r1 = slot[h + AHEAD]
-            v1 = hdr[r1, H_PV]
-            c1, o1 = _rec(ctab, r1, v1, rs)
-            d1 = pool[c1, o1]
-            e1 = pool[c1, o1 + 1 + _port(hdr[r1, H_PR], r, d1)]
-            if e1 >= 0:
-                u1 = e1 // STRIDE
-                prefetch(pool, ctab[r1, u1 >> 3] & CHUNK_ID, (u1 & 7) * rs)
-            elif not use_feat:
-                for q in range(d1):
-                    e1 = pool[c1, o1 + 1 + q]
-                    if e1 >= 0:
-                        u1 = e1 // STRIDE
-                        prefetch(pool, ctab[r1, u1 >> 3] & CHUNK_ID, (u1 & 7) * rs)
+        if far and h + 3 * AHEAD < H:  # the chain of parents ahead, a stage each (see .prefetch)
+            prefetch(hdr, slot[h + 3 * AHEAD], 0)
+        for a in (2, 1):  # the chunk-table entries (2A), then the records (A), of the vertex the robot's port
+            if far and h + a * AHEAD < H:  # leads to, or of its neighbours
+                r1 = slot[h + a * AHEAD]
+                d1 = hdr[r1, R]
+                e1 = hdr[r1, R + 1 + _port(hdr[r1, H_PR], r, d1)]
+                if e1 >= 0:
+                    _prefetch_vertex(pool, ctab, r1, e1 // STRIDE, rs, a == 2)
+                elif not use_feat:
+                    for q in range(d1):
+                        e1 = hdr[r1, R + 1 + q]
+                        if e1 >= 0:
+                            _prefetch_vertex(pool, ctab, r1, e1 // STRIDE, rs, a == 2)
         row = slot[h]
         v = hdr[row, H_PV]
-        cv, ov = _rec(ctab, row, v, rs)
-        dv = pool[cv, ov]
+        dv = hdr[row, R]
         p = _port(hdr[row, H_PR], r, dv)
-        e = pool[cv, ov + 1 + p]
+        e = hdr[row, R + 1 + p]
         x = hdr[row, H_NV]
         y = hdr[row, H_NP]
         if e >= 0:
@@ -450,6 +469,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             if top_n:  # the follow's position, written while the row is in cache (see _materialise)
                 hdr[row, H_PV] = w
                 hdr[row, H_PR] = e % STRIDE
+                _load_rec(hdr, row, pool, cw, ow, rs)
             if use_feat:
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
@@ -460,7 +480,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             continue
         if use_feat:
             for w in range(x):
-                if not _join_target(pool, pmask, ctab, row, rs, v, dv, w, d, multigraph):
+                if not _join_target(pool, pmask, ctab, hdr, row, rs, v, dv, w, d, multigraph):
                     continue
                 if planar:
                     c = _planar_ports(pool, ctab, row, rs, v, p, w, d)
@@ -476,22 +496,24 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
                 nb += 1
         else:
-            c = hdr[row, H_TPD + d] if H_TPD + d < hdr.shape[1] else 0
+            c = hdr[row, H_TPD + d] if d < rs else 0
             if multigraph:
                 if dv == d:
                     c -= 1  # the port being left cannot join itself
             else:
                 if dv == d:
-                    c -= _pend(pool, ctab, row, v, dv, rs)
+                    for q in range(dv):
+                        if hdr[row, R + 1 + q] == PENDING:
+                            c -= 1
                 for q in range(dv):
-                    eq = pool[cv, ov + 1 + q]
+                    eq = hdr[row, R + 1 + q]
                     if eq >= 0:
                         u = eq // STRIDE
                         cu, ou = _rec(ctab, row, u, rs)
                         if pool[cu, ou] == d:
                             c -= _pend(pool, ctab, row, u, d, rs)
             if planar and c > 0:  # each join tested: the block keeps those that stay planar
-                ok = _planar_joins(pool, pmask, ctab, row, rs, v, p, dv, d, x, multigraph)
+                ok = _planar_joins(pool, pmask, ctab, hdr, row, rs, v, p, dv, d, x, multigraph)
                 pruned += c - ok
                 c = ok
             if c > 0:
@@ -521,18 +543,18 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
 
 
 @njit(cache=True)
-def _planar_joins(pool, pmask, ctab, h, rs, v, p, dv, d, x, multigraph):
+def _planar_joins(pool, pmask, ctab, hdr, h, rs, v, p, dv, d, x, multigraph):
     """How many of row ``h``'s joins of ``(v, p)`` to a pending port of degree ``d``
     keep the known part planar (the candidates pass 3 enumerates, in its order)."""
     ok = 0
     for w in range(x):
-        if _join_target(pool, pmask, ctab, h, rs, v, dv, w, d, multigraph):
+        if _join_target(pool, pmask, ctab, hdr, h, rs, v, dv, w, d, multigraph):
             ok += _planar_ports(pool, ctab, h, rs, v, p, w, d)
     return ok
 
 
 @njit(cache=True, inline="always")
-def _join_target(pool, pmask, ctab, h, rs, v, dv, w, d, multigraph):
+def _join_target(pool, pmask, ctab, hdr, h, rs, v, dv, w, d, multigraph):
     """Whether vertex ``w`` of row ``h`` may take a join from the robot's vertex ``v``
     (degree ``dv``): it has a pending port, degree ``d``, and (without multigraphs) is
     neither ``v`` nor one of its neighbours.  The row's own mask answers the first
@@ -542,7 +564,7 @@ def _join_target(pool, pmask, ctab, h, rs, v, dv, w, d, multigraph):
     cw, ow = _rec(ctab, h, w, rs)
     if pool[cw, ow] != d:
         return False
-    return multigraph or not (w == v or _is_neighbour(pool, ctab, h, v, dv, w, rs))
+    return multigraph or not (w == v or _is_neighbour(hdr, h, rs, dv, w))
 
 
 @njit(cache=True, inline="always")
@@ -804,8 +826,6 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             b1 = order[i + AHEAD]
             if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
                 r1 = slot[b_par[b1]]
-                v1 = hdr[r1, H_PV]
-                prefetch(pool, ctab[r1, v1 >> 3] & CHUNK_ID, (v1 & 7) * rs)
                 for q in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
                     c1 = ctab[r1, q] & CHUNK_ID
                     if (pmask[r1, q >> 2] >> ((q & 3) * CHUNK)) & 0xFF:
@@ -824,6 +844,8 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             if not top_n:  # (a top-N step wrote its position when it scored it)
                 hdr[src, H_PV] = b_w[b]
                 hdr[src, H_PR] = b_s[b]
+                cw, ow = _rec(ctab, src, b_w[b], rs)
+                _load_rec(hdr, src, pool, cw, ow, rs)
             if use_feat:
                 _assign_features(src, b_w[b], f, b_theta[b], b_lam[b], b_pair[b], hdr[src, H_NV], False, cnt, fsum,
                                  fout, lam, plam, theta)
@@ -836,8 +858,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         v, dv, p = -1, 0, 0
         if kind == JOIN:  # only a join reads the parent here: a follow or a new vertex is named by its block
             v = hdr[src, H_PV]
-            cv, ov = _rec(ctab, src, v, rs)
-            dv = pool[cv, ov]
+            dv = hdr[src, H_TPD + rs]
             p = _port(hdr[src, H_PR], r, dv)
             if b_w[b] < 0:
                 w_lo = 0
@@ -861,7 +882,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 cw, ow = _rec(ctab, src, w, rs)
                 if pool[cw, ow] != d:
                     continue
-                if not multigraph and (w == v or _is_neighbour(pool, ctab, src, v, dv, w, rs)):
+                if not multigraph and (w == v or _is_neighbour(hdr, src, rs, dv, w)):
                     continue
             for s in range(d if kind == JOIN else 1):
                 if k == 0:
@@ -933,7 +954,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         v = hdr[h, H_PV]
         cv = _own(pool, ctab, cm, ip, h, v >> 3)
         ov = (v & 7) * rs
-        dv = pool[cv, ov]
+        dv = hdr[h, H_TPD + rs]
         p = _port(hdr[h, H_PR], r, dv)
         if kind == NEW:
             x = hdr[h, H_NV]
@@ -953,6 +974,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             pool[cv, ov + 1 + p] = x * STRIDE
             _mark(pool, pmask, h, cx, x, rs)
             _mark(pool, pmask, h, cv, v, rs)
+            _load_rec(hdr, h, pool, cx, ox, rs)
             hdr[h, H_NV] = x + 1
             hdr[h, H_NP] += d - 2
             hdr[h, H_TPD + dv] -= 1
@@ -969,6 +991,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             pool[cw, (w & 7) * rs + 1 + s] = v * STRIDE + p
             _mark(pool, pmask, h, cv, v, rs)
             _mark(pool, pmask, h, cw, w, rs)
+            _load_rec(hdr, h, pool, cw, (w & 7) * rs, rs)
             hdr[h, H_NP] -= 2
             hdr[h, H_TPD + dv] -= 1
             hdr[h, H_TPD + d] -= 1
@@ -992,6 +1015,15 @@ def _size(shape):
     return n
 
 
+@njit(cache=True, inline="always")
+def _hdr_width(dcap):
+    """Columns of ``hdr`` for degrees up to ``dcap``: the counts, ``tpd`` and the
+    robot vertex's record (:func:`_load_rec`), rounded up to a 64-byte cache
+    line (the store's int32 buffer starts on one, see :func:`_aligned`), so
+    that reading a row's header is one line, not two half the time."""
+    return (H_TPD + 2 * (dcap + 1) + 15) // 16 * 16
+
+
 @njit(cache=True)
 def _store_shapes(ip):
     """The shapes of the store's arrays, by buffer: ``slots`` (int64, after
@@ -1001,7 +1033,7 @@ def _store_shapes(ip):
     rows, vcap, dcap, chunks, m = ip[IP_ROWS], ip[IP_VCAP], ip[IP_DCAP], ip[IP_CHUNKS], ip[IP_M]
     fr, fv, mm = (rows, vcap, m) if m else (1, 1, 1)
     return (((2, rows),),
-            ((rows, H_TPD + dcap + 1), (rows, vcap // CHUNK), (2, chunks), (fr, fv)),
+            ((rows, _hdr_width(dcap)), (rows, vcap // CHUNK), (2, chunks), (fr, fv)),
             ((fr, fv, mm), (fr, fv, mm, mm), (fr, 4, fv), (fr, fv, fv), (fr,)))
 
 
@@ -1179,6 +1211,15 @@ def _round_up(x: int, k: int = 8) -> int:
     return (x + k - 1) // k * k
 
 
+def _aligned(n: int, dtype: type, line: int = 64) -> np.ndarray:
+    """``n`` zeros of ``dtype`` starting on a ``line``-byte boundary (numpy aligns to 16 bytes): the headers'
+    rows are cache lines only if the buffer starts on one."""
+    size = np.dtype(dtype).itemsize
+    buf = np.zeros(n + line // size, dtype)
+    k = (-buf.ctypes.data % line) // size
+    return buf[k : k + n]
+
+
 def _words(vcap: int) -> int:
     """Words of a pending mask for ``vcap`` vertices."""
     return (vcap + PBITS - 1) // PBITS
@@ -1205,7 +1246,7 @@ class Store:
         ip[IP_ROWS], ip[IP_VCAP], ip[IP_DCAP], ip[IP_CHUNKS], ip[IP_M] = rows, vcap, dcap, chunks, m
         sh64, sh32, shf = _store_shapes(ip)
         self.s64 = np.zeros(IP_SIZE + sum(_count(s) for s in sh64), np.int64)
-        self.s32 = np.zeros(sum(_count(s) for s in sh32), np.int32)
+        self.s32 = _aligned(sum(_count(s) for s in sh32), np.int32)
         size = sum(_count(s) for s in shf)
         assert sf is None or sf.shape == (size,), "a features buffer of another layout"
         self.sf = np.zeros(size) if sf is None else sf
@@ -1296,7 +1337,10 @@ class Store:
             new.ctab[:n, : ov // CHUNK] = self.ctab[:, : ov // CHUNK]
             new.pool[: self.chunks] = self.pool
             new_free = self._grown_free(chunks)
-        new.hdr[:n, : H_TPD + od + 1] = self.hdr[src]
+        new.hdr[:n, : H_TPD + od + 1] = self.hdr[src, : H_TPD + od + 1]  # counts and tpd
+        nr, orr = H_TPD + dcap + 1, H_TPD + od + 1  # the robot's records, ports past the old degrees absent
+        new.hdr[:n, nr : nr + od + 1] = self.hdr[src, orr : orr + od + 1]
+        new.hdr[:n, nr + od + 1 : nr + dcap + 1] = ABSENT
         new.pmask[:n, : _words(ov)] = self.pmask[src, : _words(ov)]
         new.cm[1, : len(new_free)] = new_free
         if self.m:
@@ -1384,6 +1428,7 @@ class FastEngine:
         st.pmask[0, 0] = 1
         st.ctab[0, 0] = OWNED  # chunk 0, the root's
         st.hdr[0, H_NV], st.hdr[0, H_NP], st.hdr[0, H_TPD + degree] = 1, degree, degree
+        st.hdr[0, H_TPD + st.dcap + 1 : H_TPD + 2 * (st.dcap + 1)] = rec  # the robot's record (see _load_rec)
         if m:
             f = np.asarray(features, dtype=float)
             st.cnt[0, 0] = 1
