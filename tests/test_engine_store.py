@@ -304,6 +304,28 @@ def test_the_robot_records_in_the_headers_follow_every_policy(seed, steps, keep,
     assert eng.export() == ref.export()
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), steps=st.integers(2, 40), n=st.sampled_from([5, 60]))
+def test_higher_degrees_widen_the_records_and_the_headers_copies(seed, steps, n):
+    """A log that starts at degree 3 and later meets degrees 16 and 20: every
+    record gains ports, and so does each header's copy of the robot's, whose
+    columns move with the wider ``tpd`` (see ``Store.resized``); the masks, the
+    copies and the ranked set stay exact (a log need not come from a world:
+    the engines take any)."""
+    rng = np.random.default_rng(seed)
+    degrees = [3] + [int(rng.choice([2, 3, 16, 20])) for _ in range(steps)]
+    pol = Policy(n=n)
+    eng = FastEngine(pol, degrees[0], None)
+    ref = ReferenceEngine(pol, degrees[0], None)
+    for prev, d in zip(degrees, degrees[1:]):
+        a = int(rng.integers(prev))
+        eng.step(a, d, None)
+        ref.step(a, d, None)
+        _check_row_masks(eng)
+    assert eng.export() == ref.export()
+    assert eng.store.dcap == max(degrees)
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), n=st.sampled_from([1, 5, 30, 300]), steps=st.integers(1, 80),
        sigma=st.sampled_from([None, 4.0]), keep=st.sampled_from(["hma", "dst"]))
