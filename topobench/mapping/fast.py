@@ -27,7 +27,7 @@ ranked ``i`` (rows persist from step to step, so rank order is not row order):
   write it in place; a row without it copies the chunk first.  Chunks carry no
   reference counts: ``cm[1]`` is the stack of free ones, and chunks that no
   row names any more are given back all at once when it runs short (a sweep,
-  :func:`_sweep`, marking in ``cm[0]``).  A reused row may hold stale entries
+  :func:`_sweep`, marking a bit a chunk in ``cm[0]``).  A reused row may hold stale entries
   past its vertex count: nothing reads them;
 * with features: per-vertex ``cnt``, ``fsum``, ``fout`` (count, sum, sum of
   outer products), cached dispersions ``lam[h, 0, i]`` and ``plam[h, i, j]``
@@ -275,24 +275,32 @@ def _sweep(s64, s32, sf, bl_i, bl_f):
     slot = slots[ip[IP_CUR]]
     H = ip[IP_H]
     chunks = cm.shape[1]
-    for c in range(chunks):
+    words = (chunks + 31) >> 5  # the marks a bit a chunk: 50 KB at N = 100 000, in cache (a word each was 1.6 MB)
+    for c in range(words):
         cm[0, c] = 0
     far = H >= FAR
     for h in range(H):
         if far and h + 2 * AHEAD < H and kept[h + 2 * AHEAD] != 0:  # the rows ahead (see .prefetch)
             prefetch(hdr, slot[h + 2 * AHEAD], 0)
-        if far and h + AHEAD < H and kept[h + AHEAD] != 0:
-            prefetch(ctab, slot[h + AHEAD], 0)
+        if far and h + AHEAD < H and kept[h + AHEAD] != 0:  # the chunk table, to its last entry in use
+            r1 = slot[h + AHEAD]
+            prefetch(ctab, r1, 0)
+            prefetch(ctab, r1, max((hdr[r1, H_NV] + CHUNK - 1) >> 3, 1) - 1)
         if kept[h] == 0:
             continue
         row = slot[h]
         for k in range((hdr[row, H_NV] + CHUNK - 1) >> 3):
-            cm[0, ctab[row, k] & CHUNK_ID] = 1
+            c = ctab[row, k] & CHUNK_ID
+            cm[0, c >> 5] |= 1 << (c & 31)
     nfree = 0
-    for c in range(chunks - 1, -1, -1):
-        if cm[0, c] == 0:
-            cm[1, nfree] = c
-            nfree += 1
+    for wd in range(words - 1, -1, -1):
+        m = cm[0, wd]
+        if m == -1:  # all 32 named
+            continue
+        for c in range(min(chunks, 32 * wd + 32) - 1, 32 * wd - 1, -1):
+            if (m >> (c & 31)) & 1 == 0:
+                cm[1, nfree] = c
+                nfree += 1
     ip[IP_NFREE] = nfree
     ip[IP_SWEEPS] += 1
 
@@ -791,12 +799,14 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     rows = hdr.shape[0]
     rs = pool.shape[1] // CHUNK
     copying = False  # whether a parent keeps two children or more (a parent's blocks are consecutive)
-    last = -1
+    writes = False  # whether a kept child is a join or a new vertex: a level of follows has no pass 3b
+    last = -1  # (at N = 100 000 more than half the steps, whose pass 3 had been a third of their time)
     for b in range(nb):
         if take[b] > 0:
+            if b_kind[b] != FOLLOW:
+                writes = True
             if take[b] > 1 or b_par[b] == last:
                 copying = True
-                break
             last = b_par[b]
     nfree = 0
     if copying:  # the rows no parent of a kept child holds, for the copies (a random write per parent)
@@ -808,13 +818,15 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             if busy[q] == 0:
                 free[nfree] = q
                 nfree += 1
-    taken[:H] = 0
+    if writes:  # (a follow is its parent's only child: it takes no count)
+        taken[:H] = 0
     out = 0
     copies = 0
     widest = 0
     far = H >= FAR
+    far_joins = far and writes
     for i in range(nb):  # pass 3a: where each child goes; copies
-        if far and i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
+        if far_joins and i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
             b2 = order[i + 2 * AHEAD]
             if take[b2] > 0 and b_kind[b2] == JOIN:
                 r2 = slot[b_par[b2]]
@@ -822,7 +834,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 prefetch(ctab, r2, 0)
                 prefetch(ctab, r2, ctab.shape[1] - 1)
                 prefetch(pmask, r2, 0)
-        if far and i + AHEAD < nb:
+        if far_joins and i + AHEAD < nb:
             b1 = order[i + AHEAD]
             if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
                 r1 = slot[b_par[b1]]
@@ -918,7 +930,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 c_s[out] = s
                 out += 1
                 k -= 1
-    for i in range(out):  # pass 3b: each join or new vertex from its row's own (its parent's) contents
+    for i in range(out if writes else 0):  # pass 3b: each join or new vertex from its row's own (its parent's) contents
         if far and i + 3 * AHEAD < out and c_b[i + 3 * AHEAD] >= 0:  # the rows, chunk tables and chunks of the
             prefetch(hdr, new_slot[i + 3 * AHEAD], 0)  # children ahead, a stage each (see .prefetch)
         if far and i + 2 * AHEAD < out and c_b[i + 2 * AHEAD] >= 0:
