@@ -482,8 +482,6 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
-            else:
-                b_theta[nb] = 1.0
             nb += 1
             continue
         if use_feat:
@@ -526,7 +524,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 c = ok
             if c > 0:
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = -1; b_s[nb] = -1
-                b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2; b_theta[nb] = 1.0
+                b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
                 nb += 1
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
@@ -534,10 +532,8 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
                                       Su, cov, omega)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
-        else:
-            b_theta[nb] = 1.0
         nb += 1
-    w1, w2 = fp[FP_W1], fp[FP_W2]
+    w1, w2 = fp[FP_W1], fp[FP_W2]  # (theta is written and read with features only)
     for b in range(nb):
         wt = w1 / b_x[b] + w2 / (b_y[b] + 1)
         if use_feat:
@@ -1083,7 +1079,7 @@ def _store_views(s64, s32, sf):
 
 @njit(cache=True)
 def _block_shapes(ip):
-    """The shapes of the blocks' arrays, by buffer: ``bi``, ``scr`` (int64);
+    """The shapes of the blocks' arrays, by buffer: ``bi``, ``scr`` (int32);
     ``fp``, theta's working space ``wk``, ``bf``, ``b_pair`` (float64)."""
     size, width, scratch, m = ip[IP_BSIZE], ip[IP_BWIDTH], ip[IP_SCRATCH], ip[IP_M]
     pr = size if m else 1
@@ -1378,7 +1374,7 @@ class _Blocks:
     def __init__(self, fp: np.ndarray, m: int) -> None:
         self.size, self.width, self.feat, self.scratch, self.m = 0, 0, False, 0, m
         self.fp = fp
-        self.i = np.empty(0, np.int64)
+        self.i = np.empty(0, np.int32)  # int32: at N = 100 000 a step writes and reads back ~100 000 blocks
         self.f = np.empty(0)
         self.views: tuple[np.ndarray, ...] | None = None  #: bi, scr, fp, wk, bf, b_pair
 
@@ -1398,7 +1394,7 @@ class _Blocks:
         if grow or more:
             old = self.views
             shi, shf = _block_shapes(ip)
-            self.i = np.empty(sum(_count(s) for s in shi), np.int64)
+            self.i = np.empty(sum(_count(s) for s in shi), np.int32)
             self.f = np.empty(sum(_count(s) for s in shf))
             self.views = bi, scr, fp, _, bf, pair = (*_cut_all(self.i, shi), *_cut_all(self.f, shf))
             fp[:] = self.fp
