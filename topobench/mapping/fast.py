@@ -909,6 +909,12 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                     nfree -= 1
                     dst = free[nfree]
                     copies += 1
+                    if far and nfree >= AHEAD:  # the row the copy AHEAD copies from now will write: a random
+                        r3 = free[nfree - AHEAD]  # row, each line of it read before it is written
+                        prefetch(hdr, r3, 0)
+                        prefetch(ctab, r3, 0)
+                        prefetch(ctab, r3, ctab.shape[1] - 1)
+                        prefetch(pmask, r3, 0)
                     x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
                     for q in range(hdr.shape[1]):
                         hdr[dst, q] = hdr[src, q]
