@@ -23,7 +23,32 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-The latest figures (2026-12-18, 00:32-00:38, one full run at load ~1; the
+The latest figures (2026-12-18, 03:45-03:52, one full run, on a machine
+slower than the night's: the same tree's N = 100 000 replay took 22-31 s
+within the hour; the robot vertex's record copied into each row's header,
+the headers cache lines, a level of follows without pass 3b, sweeps marking
+a bit a chunk, int32 blocks, the free rows of the copies ahead prefetched):
+1. 10.9x (1.913 s -> 0.176 s); 2. 27.9 s CPU, 71 MB; 3. 914 and 797 bytes
+(the headers' 24 bytes more a row); 4. 1.9 us (baseline 51.3); 5. 5.9x and
+2.9x, and ``--only 5`` at 03:56: 5.5x (7.60 s -> 1.39 s) and 3.5x (68.55 s
+-> 19.83 s; ``engine_ab.py a0ebfa6 --n 1000 --features 0,1`` gave 1.06x, so
+the 2.9x was load).  Step by step against the tree before
+(``engine_lockstep.py``, the two versions stepped in turn on one log, each
+step timed: replaying one version after the other moved 40% with the
+machine's load): the whole session's change ``engine_lockstep.py a0ebfa6``
+at 04:00: 30.65 s -> 26.28 s, 1.17x (steps of follows only 5.88 -> 4.25 s,
+the others 24.78 -> 22.03 s); the record in the header 1.13x (``engine_ab.py``, 26.42 s
+-> 23.39 s), the follows' level and the sweep's bits 1.02x, int32 blocks
+1.02x, the copies' rows prefetched 1.03x.  Tried and not kept, each against
+the tree before it in lock-step: a pending mask holding each vertex's degree
+in a 4-bit lane (so that join targets and a join count's neighbours of
+another degree are never read; the masks four times larger) 0.97x; pass 3 in
+one loop, each copy written as it is made and the child in its parent's row
+after its last sibling (all of a parent's children written while its row is
+in cache) 0.94x; ``prefetchw`` for the rows and chunks about to be written
+0.98x; pass 1's stages 12 parents apart 1.01x (noise).
+
+The figures before (2026-12-18, 00:32-00:38, one full run at load ~1; the
 chunks' reference counts replaced by an ownership bit in the chunk table and
 a sweep when free chunks run short, a top-N follow's position written in
 pass 1, blocks already in order not sorted, no free-row scan in a step
