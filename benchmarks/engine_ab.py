@@ -45,6 +45,15 @@ def load(name: str, source: str, folder: Path) -> ModuleType:
     return mod
 
 
+def source_at(rev: str, tool: str) -> str:
+    """``topobench/mapping/fast.py`` as it was at commit ``rev`` (exits naming ``tool`` if git cannot say)."""
+    old = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:topobench/mapping/fast.py"],
+                         capture_output=True, text=True)
+    if old.returncode != 0:
+        sys.exit(f"{tool}: cannot read fast.py at {rev}: {old.stderr.strip()}")
+    return old.stdout
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("rev", help="the commit whose topobench/mapping/fast.py is A (B is the working tree's)")
@@ -52,12 +61,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--features", default="", help="paper-30-1.6 worlds, e.g. 0,1: features on (sigma 16, m 4)")
     args = ap.parse_args()
-    old = subprocess.run(["git", "-C", str(ROOT), "show", f"{args.rev}:topobench/mapping/fast.py"],
-                         capture_output=True, text=True)
-    if old.returncode != 0:
-        sys.exit(f"engine_ab: cannot read fast.py at {args.rev}: {old.stderr.strip()}")
+    old = source_at(args.rev, "engine_ab")
     with tempfile.TemporaryDirectory() as tmp:
-        a = load("fast_a", old.stdout, Path(tmp))
+        a = load("fast_a", old, Path(tmp))
         b = load("fast_b", (ROOT / "topobench" / "mapping" / "fast.py").read_text(), Path(tmp))
         if args.features:
             logs = [walk(f"paper-30-1.6:{i}", int(i), {"sigma": 16.0, "m": 4}) for i in args.features.split(",")]

@@ -6,8 +6,8 @@ N = 100 000 moved by 40% between two runs minutes apart, more than most
 changes are worth.  Here observation ``t`` is given to A, then to B, then
 ``t + 1`` to B, then to A (the order alternates, so neither always runs on
 the caches the other left), so a burst of load meets both alike; the sums
-of their steps' CPU times are compared, split into steps that keep follows
-only and the others.  Their exports must be equal at the end.
+of their steps' CPU times are compared, split into the steps that kept the
+set's size and copied no row (follows, mostly) and the others.  Their exports must be equal at the end.
 
 Run: ``python benchmarks/engine_lockstep.py REV [--n 100000]``.
 """
@@ -15,8 +15,6 @@ Run: ``python benchmarks/engine_lockstep.py REV [--n 100000]``.
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -24,7 +22,7 @@ from pathlib import Path
 from topobench.mapping.policy import Policy
 
 from engine import walk
-from engine_ab import ROOT, load
+from engine_ab import ROOT, load, source_at
 
 
 def main() -> None:
@@ -32,28 +30,26 @@ def main() -> None:
     ap.add_argument("rev", help="the commit whose topobench/mapping/fast.py is A (B is the working tree's)")
     ap.add_argument("--n", type=int, default=100_000)
     args = ap.parse_args()
-    old = subprocess.run(["git", "-C", str(ROOT), "show", f"{args.rev}:topobench/mapping/fast.py"],
-                         capture_output=True, text=True)
-    if old.returncode != 0:
-        sys.exit(f"engine_lockstep: cannot read fast.py at {args.rev}: {old.stderr.strip()}")
+    old = source_at(args.rev, "engine_lockstep")
     log = walk("paper-50-1.2:3", 3)
     with tempfile.TemporaryDirectory() as tmp:
-        mods = [load("fast_a", old.stdout, Path(tmp)),
+        mods = [load("fast_a", old, Path(tmp)),
                 load("fast_b", (ROOT / "topobench" / "mapping" / "fast.py").read_text(), Path(tmp))]
         engines = [m.FastEngine(Policy(n=args.n), log.observations[0].degree, None) for m in mods]
-        totals = [[0.0, 0.0], [0.0, 0.0]]  # per engine: steps of follows only, the others
+        totals = [[0.0, 0.0], [0.0, 0.0]]  # per engine: steps that kept the size and copied nothing, the others
         for t, (a, o) in enumerate(zip(log.actions, log.observations[1:])):
             held = len(engines[0])
             for k in ((0, 1) if t % 2 == 0 else (1, 0)):
                 t0 = time.thread_time()
                 engines[k].step(a, o.degree, None)
                 dt = time.thread_time() - t0
-                follows_only = engines[k].held("nv").shape[0] == held and engines[k].copies == 0
-                totals[k][0 if follows_only else 1] += dt
+                follows = len(engines[k]) == held and engines[k].copies == 0
+                totals[k][0 if follows else 1] += dt
         assert engines[0].export() == engines[1].export(), "the two engines disagree"
     (fa, oa), (fb, ob) = totals
-    print(f"N={args.n} lock-step: {args.rev} {fa + oa:.3f} s (follows only {fa:.3f}, others {oa:.3f}), "
-          f"working tree {fb + ob:.3f} s ({fb:.3f}, {ob:.3f}): {(fa + oa) / (fb + ob):.3f}x")
+    print(f"N={args.n} lock-step: {args.rev} {fa + oa:.3f} s (steps that kept the size and copied nothing "
+          f"{fa:.3f}, others {oa:.3f}), working tree {fb + ob:.3f} s ({fb:.3f}, {ob:.3f}): "
+          f"{(fa + oa) / (fb + ob):.3f}x")
 
 
 if __name__ == "__main__":

@@ -145,13 +145,19 @@ def _port(pr, r, dv):
 
 
 @njit(cache=True, inline="always")
-def _pend(pool, ctab, h, u, du, rs):
-    c, o = _rec(ctab, h, u, rs)
+def _pending_in(arr, i, o, du):
+    """The pending ports of the record of degree ``du`` at ``arr[i, o:]`` (a chunk's, or a header's copy)."""
     n = 0
     for s in range(du):
-        if pool[c, o + 1 + s] == PENDING:
+        if arr[i, o + 1 + s] == PENDING:
             n += 1
     return n
+
+
+@njit(cache=True, inline="always")
+def _pend(pool, ctab, h, u, du, rs):
+    c, o = _rec(ctab, h, u, rs)
+    return _pending_in(pool, c, o, du)
 
 
 @njit(cache=True, inline="always")
@@ -455,7 +461,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 e1 = hdr[r1, R + 1 + _port(hdr[r1, H_PR], r, d1)]
                 if e1 >= 0:
                     _prefetch_vertex(pool, ctab, r1, e1 // STRIDE, rs, a == 2)
-                elif not use_feat:
+                elif not (use_feat or multigraph):  # (a multigraph's join count reads no neighbour)
                     for q in range(d1):
                         e1 = hdr[r1, R + 1 + q]
                         if e1 >= 0:
@@ -508,9 +514,7 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                     c -= 1  # the port being left cannot join itself
             else:
                 if dv == d:
-                    for q in range(dv):
-                        if hdr[row, R + 1 + q] == PENDING:
-                            c -= 1
+                    c -= _pending_in(hdr, row, R, dv)
                 for q in range(dv):
                     eq = hdr[row, R + 1 + q]
                     if eq >= 0:
