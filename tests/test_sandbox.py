@@ -262,6 +262,8 @@ def test_kill_others_waits_for_a_process_still_dying(tmp_path: Path, mode: str, 
 
         monkeypatch.setattr(run.box, "_members", members)
         monkeypatch.setattr(sandbox, "sigkill", lambda pid, *sig: None if pid == ghost.pid else real_kill(pid, *sig))
+        # the 400 rounds are counted, not timed: a loaded machine took over DYING_S for them (a fresh-clone CI run)
+        monkeypatch.setattr(sandbox, "DYING_S", 120.0)
         assert run.box.kill_others() is True
         assert rounds["n"] > 400 and run.box.poll() is None
         assert pids_with(run.token, programs_only=True) == [run.box.pid]
