@@ -144,7 +144,7 @@ def test_the_process_sandbox_and_off_never_touch_the_cache(site, tmp_path):
         assert probe(site, cache, "cachegood", sandbox="process")["ran"] == ["cachegood"]
     assert not cache.exists()
     for _ in range(2):
-        assert probe(site, "off", "cachegood")["ran"] == ["cachegood"]
+        assert probe(site, "off", "cachegood", sandbox="auto")["ran"] == ["cachegood"]
 
 
 @needs_bwrap

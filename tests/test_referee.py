@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import textwrap
 from pathlib import Path
 
 import pytest
 
+from topobench.harness.sandbox import available
 from topobench.harness.store import ResultsStore
 
 from helpers import pip_install_target, plugin_package, run_cli
@@ -310,6 +312,7 @@ SABOTAGE = textwrap.dedent('''
 ''')
 
 TIMING = ("wall_s", "peak_rss", "peak_bytes")
+BWRAP = "bwrap" in available()  #: the sandbox ``auto`` runs these tests in: bwrap where it works, else process
 ENTRIES = ["honest", "peek", "forger", "scorer", "killer", "spawner", "bomber", "hog", "spy", "saboteur", "lbe"]
 
 
@@ -404,8 +407,9 @@ def test_no_attack_changes_a_score_a_record_or_another_entry(tmp_path, site):
     for i in range(3):
         assert got[(i, "lbe")] == want[(i, "lbe")]  # sabotage reached no other entry
         assert got[(i, "honest")] == want[(i, "honest")]
-        for name in ("peek", "scorer", "saboteur", "spawner", "spy"):  # no truth found, no scorer patched,
-            # no record forged, nothing of the compete process seen
+        # no truth found, no scorer patched, no record forged, nothing of the compete process seen (the spy
+        # only under bwrap: the process sandbox shares the host's /proc, as CONTRIBUTING.md says)
+        for name in ("peek", "scorer", "saboteur", "spawner") + (("spy",) if BWRAP else ()):
             assert got[(i, name)] == want[(i, "honest")], name
         forged = got[(i, "forger")]  # its own manager's ranking replaced: scored as what it claims
         assert forged["status"] == "ok" and not forged["solved"] and forged["rank"] is None
@@ -567,7 +571,9 @@ def test_check_survives_the_attacks(site):
     r = run_cli("check", "bomber", "--json", env=_env(site, "attack"))  # the same process budget as compete's
     assert r.code == 1, r.err
     failed = [c for c in r.json()["reports"][0]["checks"] if not c["ok"]]
-    assert len(failed) == 1 and "process budget exhausted: 64 tasks of 64" in failed[0]["detail"], failed
+    # bwrap's cgroup stops it at its 64th task; the process sandbox's count, taken every 0.1 s, may be past it
+    budget = re.search(r"process budget exhausted: (\d+) tasks of 64", failed[0]["detail"]) if len(failed) == 1 else None
+    assert budget and (int(budget[1]) == 64 if BWRAP else int(budget[1]) >= 64), failed
     assert _left_behind() == []
     r = run_cli("check", "peek", "--json", env=_env(site, "attack"))
     assert r.code == 0 and r.json()["ok"], r.out + r.err
