@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import pytest
+from numba.core.caching import UserProvidedCacheLocator
 
 from topobench.harness.trial import run_trial
 from topobench.mapping import fast
@@ -36,9 +39,26 @@ def test_trials_find_every_kernel_compiled(manager, options, features, stop):
     assert [list(k.signatures) for k in fast.ENTRY_KERNELS] == before
 
 
-@pytest.mark.slow  # compiles the kernels from a cold cache (about a minute of CPU)
-def test_a_cold_cache_is_compiled_once_and_said_once(tmp_path):
-    env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba-cache"), "TOPOBENCH_PLUGINS": "randomwalk"}
+def _cache_missing_one_kernel(folder: Path, missing: str) -> Path:
+    """A ``NUMBA_CACHE_DIR`` holding this checkout's compiled kernels but ``missing``'s: the
+    same path to ``cached()`` as a cold cache (any entry kernel absent), for a few seconds of
+    compile instead of the whole minute (a fully cold compile is what the README's first
+    command does on a fresh clone, and ``.ci/run`` runs it)."""
+    # (importing the engine has filled the in-tree cache: loaded, or compiled there)
+    src = Path(fast.__file__).parent / "__pycache__"
+    dest = folder / UserProvidedCacheLocator.get_suitable_cache_subpath(fast.__file__)
+    dest.mkdir(parents=True)
+    for f in src.glob("*.nb[ic]"):
+        if not f.name.startswith(f"fast.{missing}-"):
+            shutil.copy2(f, dest / f.name)
+    return dest
+
+
+def test_a_cache_without_a_kernel_compiles_it_once_and_says_so_once(tmp_path):
+    cache = tmp_path / "numba-cache"
+    env = {"NUMBA_CACHE_DIR": str(cache), "TOPOBENCH_PLUGINS": "randomwalk"}
+    folder = _cache_missing_one_kernel(cache, "_block_shapes")
+    kept = {f.name: f.stat().st_mtime_ns for f in folder.iterdir()}
     comp = tmp_path / "tiny.json"
     comp.write_text(json.dumps(TINY))
     first = run_cli("compete", str(comp), "--entry", "lbe", "--only", "--workers", "2", "--results", str(tmp_path / "r.jsonl"),
@@ -46,5 +66,8 @@ def test_a_cold_cache_is_compiled_once_and_said_once(tmp_path):
     assert first.code == 0, first.err
     assert first.err.count(MESSAGE) == 1  # the parent compiles; the trial server and trials find the cache
     assert MESSAGE not in first.out
+    now = {f.name: f.stat().st_mtime_ns for f in folder.iterdir()}
+    assert any(n.startswith("fast._block_shapes-") and n.endswith(".nbi") for n in now)  # compiled and cached
+    assert {n: now[n] for n in kept} == kept  # the kernels it had were loaded, not compiled again
     again = run_cli("run", "--world", "ci-tiny:1", "--json", env=env)
     assert again.code == 0 and MESSAGE not in again.err
