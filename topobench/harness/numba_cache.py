@@ -58,6 +58,16 @@ run_trial(TrialSpec(world="ci-tiny:2", strategy="lbe", manager="hma", stop="step
                     manager_options={"n": 4, "use_features": True}), reg)
 """
 
+def interpreter_key(python: str) -> str:
+    """The interpreter ``python`` names, whichever of its names: its folder (a venv's ``bin``) and the
+    file it resolves to.  A venv's ``python`` and ``python3`` (the console scripts' shebang) are one
+    interpreter, and a stamp keyed on the name re-primed at every switch between them: ~3 s of CPU
+    under the lock each time a ``topobench`` command followed a ``python -m`` one (the test suite
+    switched all the time).  Another venv is another folder, so another key."""
+    path = Path(python)
+    return f"{path.parent.resolve()}:{path.resolve()}"
+
+
 _PRIME_LOCK = threading.Lock()
 _PRIMED: dict[str, Path] = {}
 
@@ -69,16 +79,17 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
     import fcntl
 
     cache = numba_cache_dir()
+    key = interpreter_key(python)
     with _PRIME_LOCK:
-        if python in _PRIMED:
-            return _PRIMED[python]
-        stamp = source_stamp() + ":" + python
+        if key in _PRIMED:
+            return _PRIMED[key]
+        stamp = source_stamp() + ":" + key
         cache.mkdir(parents=True, exist_ok=True)
         with open(cache / ".lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             stamp_file = cache / ".stamp"
             if stamp_file.exists() and stamp_file.read_text() == stamp:
-                _PRIMED[python] = cache
+                _PRIMED[key] = cache
                 return cache
             env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), **THREAD_ENV}
             # -P: not the working folder first on the path, where a folder named topobench (a
@@ -88,7 +99,7 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
                 tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
                 raise InfrastructureError("sandbox", f"compiling the numba kernels for the sandbox failed: {tail}")
             stamp_file.write_text(stamp)
-        _PRIMED[python] = cache
+        _PRIMED[key] = cache
     return cache
 
 
