@@ -418,6 +418,19 @@ def _keep_dispersions(b_lam, b_pair, b, newlam, newpair, x, theta, omega):
         b_pair[b, j] = newpair[j]
 
 
+@njit(cache=True, inline="always")
+def _weight(w1, w2, x, y, use_feat, theta, omega):
+    """A block's weight: ``w1 / x + w2 / (y + 1)``, over theta with features (``-inf`` past ``omega``).
+    Written with the block, while its counts are in registers (a pass of its own over ~200 000 blocks
+    a step at N = 100 000 read them back)."""
+    wt = w1 / x + w2 / (y + 1)
+    if use_feat:
+        if theta > omega:
+            return -np.inf
+        return wt / theta
+    return wt
+
+
 @njit(cache=True)
 def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     """Pass 1: score every candidate of every parent as blocks; returns the block count.
@@ -436,7 +449,9 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     planar = ip[IP_PLANAR] != 0
     top_n = ip[IP_KEEP] == KEEP_TOP_N
     omega = fp[FP_OMEGA]
+    w1, w2 = fp[FP_W1], fp[FP_W2]
     pruned = 0
+    ncand = 0
     rs = pool.shape[1] // CHUNK
     vmax = ctab.shape[1] * CHUNK
     m = f.shape[0] if use_feat else 0
@@ -488,6 +503,8 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
+            b_weight[nb] = _weight(w1, w2, x, y, use_feat, b_theta[nb] if use_feat else 1.0, omega)
+            ncand += 1
             nb += 1
             continue
         if use_feat:
@@ -506,6 +523,8 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                 b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, w, f, newlam, newpair, norm, sw, Sw, su,
                                           Su, cov, omega)
                 _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
+                b_weight[nb] = _weight(w1, w2, x, y - 2, True, b_theta[nb], omega)
+                ncand += c
                 nb += 1
         else:
             c = hdr[row, H_TPD + d] if d < rs else 0
@@ -529,6 +548,8 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             if c > 0:
                 b_par[nb] = h; b_kind[nb] = JOIN; b_w[nb] = -1; b_s[nb] = -1
                 b_count[nb] = c; b_x[nb] = x; b_y[nb] = y - 2
+                b_weight[nb] = _weight(w1, w2, x, y - 2, False, 1.0, omega)
+                ncand += c
                 nb += 1
         b_par[nb] = h; b_kind[nb] = NEW; b_w[nb] = x; b_s[nb] = 0
         b_count[nb] = 1; b_x[nb] = x + 1; b_y[nb] = y + d - 2
@@ -536,17 +557,11 @@ def _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             b_theta[nb] = _theta_with(cnt, fsum, fout, lam, plam, row, x, x, f, newlam, newpair, norm, sw, Sw, su,
                                       Su, cov, omega)
             _keep_dispersions(b_lam, b_pair, nb, newlam, newpair, x, b_theta[nb], omega)
+        b_weight[nb] = _weight(w1, w2, x + 1, y + d - 2, use_feat, b_theta[nb] if use_feat else 1.0, omega)
+        ncand += 1
         nb += 1
-    w1, w2 = fp[FP_W1], fp[FP_W2]  # (theta is written and read with features only)
-    for b in range(nb):
-        wt = w1 / b_x[b] + w2 / (b_y[b] + 1)
-        if use_feat:
-            if b_theta[b] > omega:
-                wt = -np.inf
-            else:
-                wt = wt / b_theta[b]
-        b_weight[b] = wt
     ip[IP_PRUNED] = pruned
+    ip[IP_NCAND] = pruned + ncand  # joins dropped for the genus count as candidates, as theta's do
     return nb
 
 
@@ -588,8 +603,8 @@ def _planar_ports(pool, ctab, h, rs, v, p, w, d):
 
 
 @njit(cache=True)
-def _order(nb, b_x, b_y, b_weight, use_feat, order):
-    """``order[:nb]``: the blocks stably sorted by weight, heaviest first.
+def _order(nb, b_x, b_y, b_weight, use_feat, order, tmp):
+    """``order[:nb]``: the blocks stably sorted by weight, heaviest first (``tmp[:nb]``: working space).
 
     Without features a block's weight is a function of its ``(x, y)``, and a
     level's blocks span a few values of each: the distinct weights are sorted
@@ -629,6 +644,7 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
                     key_of[k] = nk
                     kw[nk] = b_weight[b]
                     nk += 1
+                tmp[b] = key_of[k]  # the block's key, then its class: its (x, y) read once
             korder = np.argsort(-kw[:nk], kind="mergesort")
             cls = np.empty(nk, np.int64)
             ncls = 0
@@ -638,11 +654,13 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
                 cls[korder[i]] = ncls
             start = np.zeros(ncls + 2, np.int64)
             for b in range(nb):
-                start[cls[key_of[(b_x[b] - xmin) * Y + (b_y[b] - ymin)]] + 1] += 1
+                c = cls[tmp[b]]
+                tmp[b] = c
+                start[c + 1] += 1
             for i in range(ncls + 1):
                 start[i + 1] += start[i]
             for b in range(nb):
-                c = cls[key_of[(b_x[b] - xmin) * Y + (b_y[b] - ymin)]]
+                c = tmp[b]
                 order[start[c]] = b
                 start[c] += 1
             return
@@ -651,16 +669,18 @@ def _order(nb, b_x, b_y, b_weight, use_feat, order):
 
 @njit(cache=True)
 def _select(nb, s64, bl_i, bl_f, held_smallest):
-    """Pass 2: the block order and how many candidates to take from each; returns the total.
+    """Pass 2: the block order and how many candidates to take from each; returns the total,
+    and leaves in ``ip[IP_NEED]`` the chunks the kept children may make their own (two for a join
+    or a new vertex, none for a follow: so a level of follows is one with ``need == 0``).
     DST's s is ``held_smallest`` (the smallest model held before the step) when
     it is >= 0, else the smallest surviving candidate."""
     ip, _ = _cut(s64, 0, (IP_SIZE,))
     bi, scr, fp, _wk, bf, _pair = _block_views(bl_i, bl_f, ip)
     order, take = scr[6], scr[7]
-    b_count, b_x, b_y = bi[4], bi[5], bi[6]
+    b_kind, b_count, b_x, b_y = bi[1], bi[4], bi[5], bi[6]
     b_weight = bf[1]
     keep, n = ip[IP_KEEP], ip[IP_N]
-    _order(nb, b_x, b_y, b_weight, ip[IP_FEAT] != 0, order)
+    _order(nb, b_x, b_y, b_weight, ip[IP_FEAT] != 0, order, take)
     take[:nb] = 0
     limit_x = np.inf
     if keep == KEEP_DST:
@@ -673,6 +693,7 @@ def _select(nb, s64, bl_i, bl_f, held_smallest):
                     smallest = b_x[b]
         limit_x = fp[FP_GAMMA] * smallest + fp[FP_C]
     total = 0
+    need = 0
     for i in range(nb):
         b = order[i]
         if b_weight[b] == -np.inf or b_x[b] > limit_x:
@@ -684,6 +705,9 @@ def _select(nb, s64, bl_i, bl_f, held_smallest):
                 break
         take[b] = k
         total += k
+        if b_kind[b] != FOLLOW:
+            need += 2 * k
+    ip[IP_NEED] = need
     return total
 
 
@@ -798,13 +822,13 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     busy, free, taken, c_b, c_w, c_s, order, take = scr[0], scr[1], scr[2], scr[3], scr[4], scr[5], scr[6], scr[7]
     rows = hdr.shape[0]
     rs = pool.shape[1] // CHUNK
-    copying = False  # whether a parent keeps two children or more (a parent's blocks are consecutive)
-    writes = False  # whether a kept child is a join or a new vertex: a level of follows has no pass 3b
-    last = -1  # (at N = 100 000 more than half the steps, whose pass 3 had been a third of their time)
-    for b in range(nb):
+    # whether a kept child is a join or a new vertex (those need chunks, see _select): a level of follows
+    # has no pass 3b (at N = 100 000 more than half the steps, whose pass 3 had been a third of their time)
+    writes = ip[IP_NEED] > 0
+    copying = False  # whether a parent keeps two children or more (a parent's blocks are consecutive; a
+    last = -1  # follow is its parent's only candidate, so a level of follows copies nothing)
+    for b in range(nb if writes else 0):
         if take[b] > 0:
-            if b_kind[b] != FOLLOW:
-                writes = True
             if take[b] > 1 or b_par[b] == last:
                 copying = True
             last = b_par[b]
@@ -1153,16 +1177,9 @@ def _step_in(s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             for h in range(1, H):
                 held_smallest = min(held_smallest, hdr[slot[h], H_NV])
         nb = _count_blocks(s64, s32, pool, pmask, sf, bl_i, bl_f, f)
-        n_cand = ip[IP_PRUNED]  # joins dropped for the genus count as candidates, as theta's do
-        for b in range(nb):
-            n_cand += bi[4, b]
         take = scr[7]
         total = _select(nb, s64, bl_i, bl_f, held_smallest)
-        need = 0  # chunks the kept children may make their own: two for a join or a new vertex
-        for b in range(nb):
-            if bi[1, b] != FOLLOW:
-                need += 2 * take[b]
-        ip[IP_NCAND], ip[IP_TOTAL], ip[IP_NB], ip[IP_NEED] = n_cand, total, nb, need
+        ip[IP_TOTAL], ip[IP_NB] = total, nb
         if ip[IP_KEEP] != KEEP_TOP_N and total > ip[IP_CAP]:
             return OVER_CAP
         if ip[IP_NEED] > ip[IP_NFREE]:  # the chunks no kept parent names back on the free stack (the store
