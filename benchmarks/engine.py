@@ -23,7 +23,24 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-The latest figures (2026-12-18, 03:45-03:52, one full run, on a machine
+The latest figures (2026-12-18, 07:11-07:14, one full run at load ~1 on a
+freshly started machine; blocks weighted as they are written, the candidate
+count and the chunks needed summed in the passes that make them, the sort's
+classes read once, no scan for copies in a level of follows): 1. 11.1x
+(1.962 s -> 0.177 s); 2. 23.4 s CPU, 71 MB; 3. 914 and 797 bytes; 4. 1.7 us
+(baseline 48.5); 5. 5.7x (7.65 s -> 1.33 s) and 3.2x (63.09 s -> 19.53 s).
+Those fusions in lock-step against the tree before (``engine_lockstep.py``):
+23.43 s -> 22.90 s, 1.02x (steps of follows only 3.82 -> 3.51 s).  Per step
+at N = 100 000 (``FastEngine.step`` timed one at a time): the 1 911 steps
+with joins or new vertices took 20.6 s of 23.5, and the 692 of them that
+swept 12.0 s (17 ms a step, ~39 000 copies each); 2 410 steps of follows
+alone took 2.9 s.  Tried and not kept: a sweep that left fewer free chunks
+than twice the step's need grew the store (so that the next step need not
+sweep again): 743 sweeps -> 414, but 1.01-1.03x in two lock-step runs, the
+peak 71 -> 84 MB, and 1 600 bytes a hypothesis at N = 1000 (914) unless only
+levels of FAR parents did it (then 941 at N = 10 000, from 797).
+
+The figures before (2026-12-18, 03:45-03:52, one full run, on a machine
 slower than the night's: the same tree's N = 100 000 replay took 22-31 s
 within the hour; the robot vertex's record copied into each row's header,
 the headers cache lines, a level of follows without pass 3b, sweeps marking
