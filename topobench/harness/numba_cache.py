@@ -113,14 +113,15 @@ def seed_numba_cache(scratch: Path, uid: int | None, python: str) -> tuple[Path,
     -- numba then compiles inside the sandbox, slowly but correctly -- and the
     failure is not retried in this process."""
     target = scratch / ".numba-cache"
-    note = _PRIME_FAILED.get(python)
+    key = interpreter_key(python)  # (a failure is one for every name of the interpreter, as a priming is)
+    note = _PRIME_FAILED.get(key)
     if note is None:
         try:
             source = prime_numba_cache(python)
             shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
             note = "primed"
         except (InfrastructureError, OSError) as exc:
-            note = _PRIME_FAILED[python] = f"empty: {exc}"
+            note = _PRIME_FAILED[key] = f"empty: {exc}"
     target.mkdir(exist_ok=True)
     chown_tree(target, uid)
     return target, note

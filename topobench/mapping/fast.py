@@ -181,6 +181,16 @@ def _prefetch_vertex(pool, ctab, h, u, rs, table):
 
 
 @njit(cache=True, inline="always")
+def _prefetch_row(hdr, ctab, pmask, h):
+    """Prefetch row ``h``'s header, the two ends of its chunk table and its pending mask: what a
+    copy reads from its parent's row or writes into a free one."""
+    prefetch(hdr, h, 0)
+    prefetch(ctab, h, 0)
+    prefetch(ctab, h, ctab.shape[1] - 1)
+    prefetch(pmask, h, 0)
+
+
+@njit(cache=True, inline="always")
 def _load_rec(hdr, h, pool, c, o, rs):
     """Copy the record at ``pool[c, o : o + rs]`` (the robot's new vertex) into row ``h``'s header.
 
@@ -853,11 +863,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         if far_joins and i + 2 * AHEAD < nb:  # the joins' parents ahead (see .prefetch)
             b2 = order[i + 2 * AHEAD]
             if take[b2] > 0 and b_kind[b2] == JOIN:
-                r2 = slot[b_par[b2]]
-                prefetch(hdr, r2, 0)
-                prefetch(ctab, r2, 0)
-                prefetch(ctab, r2, ctab.shape[1] - 1)
-                prefetch(pmask, r2, 0)
+                _prefetch_row(hdr, ctab, pmask, slot[b_par[b2]])
         if far_joins and i + AHEAD < nb:
             b1 = order[i + AHEAD]
             if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
@@ -938,11 +944,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
                     dst = free[nfree]
                     copies += 1
                     if far and nfree >= AHEAD:  # the row the copy AHEAD copies from now will write: a random
-                        r3 = free[nfree - AHEAD]  # row, each line of it read before it is written
-                        prefetch(hdr, r3, 0)
-                        prefetch(ctab, r3, 0)
-                        prefetch(ctab, r3, ctab.shape[1] - 1)
-                        prefetch(pmask, r3, 0)
+                        _prefetch_row(hdr, ctab, pmask, free[nfree - AHEAD])  # row, each line read before written
                     x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
                     for q in range(hdr.shape[1]):
                         hdr[dst, q] = hdr[src, q]
