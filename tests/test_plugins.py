@@ -8,6 +8,7 @@ import os
 import sys
 import textwrap
 import types
+import weakref
 from pathlib import Path
 
 import pytest
@@ -264,6 +265,9 @@ def test_check_cli_exit_1_on_failure_and_unknown_name_is_2(site):
 
 # --- the belief ------------------------------------------------------------------
 
+_PROXIES = (weakref.ProxyType, weakref.CallableProxyType)
+
+
 def _reaches(roots, banned_types) -> list[str]:
     """Objects reachable from ``roots`` through references, not crossing into modules,
     classes or functions' globals; returns the banned ones found."""
@@ -274,6 +278,18 @@ def _reaches(roots, banned_types) -> list[str]:
         if id(o) in seen:
             continue
         seen.add(id(o))
+        if type(o) in _PROXIES:
+            # A proxy forwards isinstance to its object, and raises once the object
+            # is gone (numba's compiled code holds llvmlite's proxies, some dead).
+            try:
+                if isinstance(o, banned_types):
+                    found.append(o.__class__.__name__)
+            except ReferenceError:
+                pass
+            continue
+        if isinstance(o, weakref.ReferenceType):
+            stack.append(o())  # a weak reference still leads to its object while it lives
+            continue
         if isinstance(o, banned_types):
             found.append(type(o).__name__)
             continue
@@ -293,6 +309,22 @@ def _filled(cell) -> bool:
         return True
     except ValueError:
         return False
+
+
+class _Secret:
+    """Stands for the world in the walk's own test."""
+
+
+def test_the_walk_sees_through_weak_references_and_survives_dead_ones():
+    """The walk below must find what a weak reference or a live proxy leads to, and a
+    dead proxy (numba's compiled code holds some) must not stop it."""
+    secret, gone = _Secret(), _Secret()
+    dead = weakref.proxy(gone)
+    del gone
+    gc.collect()
+    assert _reaches([[dead, weakref.ref(secret)]], _Secret) == ["_Secret"]
+    assert _reaches([{"k": (dead, weakref.proxy(secret))}], _Secret) == ["_Secret"]
+    assert _reaches([[dead]], _Secret) == []
 
 
 class Snooper:
