@@ -612,6 +612,36 @@ def _planar_ports(pool, ctab, h, rs, v, p, w, d):
     return ok
 
 
+@njit(cache=True, inline="always")
+def _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s, w_hi, multigraph, planar):
+    """The first join of row ``h``'s ``(v, p)`` (``v`` of degree ``dv``) at or after port ``s`` of vertex
+    ``w``, below vertex ``w_hi``: ``(w, s)`` of the next pending port a join block's enumeration takes,
+    ``(-1, 0)`` if none.  The order is pass 1's count's: vertices ascending, skipping those without a
+    pending port by the row's mask, then ports ascending."""
+    while w < w_hi:
+        mask = pmask[h, w // PBITS] >> (w % PBITS)
+        if mask == 0:  # none in the rest of this word
+            w = (w | (PBITS - 1)) + 1
+            s = 0
+            continue
+        if mask & 1 == 0:
+            while mask & 1 == 0:
+                mask >>= 1
+                w += 1
+            s = 0
+            continue  # (a stale bit past the model ends the loop)
+        cw, ow = _rec(ctab, h, w, rs)
+        if pool[cw, ow] == d and (multigraph or not (w == v or _is_neighbour(hdr, h, rs, dv, w))):
+            while s < d:
+                if (pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p)
+                        and (not planar or _keeps_planar(pool, ctab, h, rs, v, p, w, s))):
+                    return w, s
+                s += 1
+        w += 1
+        s = 0
+    return -1, 0
+
+
 @njit(cache=True)
 def _order(nb, b_x, b_y, b_weight, use_feat, order, tmp):
     """``order[:nb]``: the blocks stably sorted by weight, heaviest first (``tmp[:nb]``: working space).
@@ -801,7 +831,12 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
     (no copy will read its parent's row).  Pass 3b then changes every other
     child row from its own contents (a copy's are its parent's; a parent is
     unchanged until its own child's turn), a shared chunk made the row's own
-    before it is written.  The caller has checked that the store has a row per
+    before it is written.  A join's target is found there too, from the
+    child's own row (:func:`_next_join`, going on from the child before it in
+    its block: a block's children are consecutive), so each kept join
+    block's pending vertices are read once, where they are written, and not
+    also in pass 3a to place its children (at N = 100 000 that scan had been
+    2.5 s of pass 3a's 5).  The caller has checked that the store has a row per
     kept candidate and two free chunks for each.  Helpers with many array
     arguments cost ~160 ns a call here when views counted references (see
     :mod:`.carve`), so the per-child work is written out in the loops or
@@ -864,15 +899,6 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             b2 = order[i + 2 * AHEAD]
             if take[b2] > 0 and b_kind[b2] == JOIN:
                 _prefetch_row(hdr, ctab, pmask, slot[b_par[b2]])
-        if far_joins and i + AHEAD < nb:
-            b1 = order[i + AHEAD]
-            if take[b1] > 0 and b_kind[b1] == JOIN:  # its chunks: the targets' records
-                r1 = slot[b_par[b1]]
-                for q in range((hdr[r1, H_NV] + CHUNK - 1) >> 3):
-                    c1 = ctab[r1, q] & CHUNK_ID
-                    if (pmask[r1, q >> 2] >> ((q & 3) * CHUNK)) & 0xFF:
-                        prefetch(pool, c1, 0)
-                        prefetch(pool, c1, pool.shape[1] - 1)
         b = order[i]
         k = take[b]
         if k == 0:
@@ -895,95 +921,66 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             c_b[out] = -1
             out += 1
             continue
-        w_lo = b_w[b]
-        w_hi = b_w[b] + 1
-        v, dv, p = -1, 0, 0
-        if kind == JOIN:  # only a join reads the parent here: a follow or a new vertex is named by its block
-            v = hdr[src, H_PV]
-            dv = hdr[src, H_TPD + rs]
-            p = _port(hdr[src, H_PR], r, dv)
-            if b_w[b] < 0:
-                w_lo = 0
-                w_hi = hdr[src, H_NV]
-        w = w_lo - 1
-        while w + 1 < w_hi:
-            w += 1
-            if k == 0:
-                break
-            cw, ow = 0, 0
-            if kind == JOIN:  # the next vertex with a pending port, from the row's own mask
-                mask = pmask[src, w // PBITS] >> (w % PBITS)
-                if mask == 0:  # none in the rest of this word
-                    w |= PBITS - 1
-                    continue
-                while mask & 1 == 0:
-                    mask >>= 1
-                    w += 1
-                if w >= w_hi:  # a stale bit past the model
-                    break
-                cw, ow = _rec(ctab, src, w, rs)
-                if pool[cw, ow] != d:
-                    continue
-                if not multigraph and (w == v or _is_neighbour(hdr, src, rs, dv, w)):
-                    continue
-            for s in range(d if kind == JOIN else 1):
-                if k == 0:
-                    break
-                if kind == JOIN:
-                    if pool[cw, ow + 1 + s] != PENDING or (w == v and s == p):
-                        continue
-                    if planar and not _keeps_planar(pool, ctab, src, rs, v, p, w, s):
-                        continue
-                else:
-                    s = b_s[b]
-                if taken[h] == 0:
-                    taken[h] = 1
-                    dst = src
-                else:
-                    nfree -= 1
-                    dst = free[nfree]
-                    copies += 1
-                    if far and nfree >= AHEAD:  # the row the copy AHEAD copies from now will write: a random
-                        _prefetch_row(hdr, ctab, pmask, free[nfree - AHEAD])  # row, each line read before written
-                    x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
-                    for q in range(hdr.shape[1]):
-                        hdr[dst, q] = hdr[src, q]
-                    for q in range((x + CHUNK - 1) >> 3):  # shared now: owned by neither row
-                        c = ctab[src, q] & CHUNK_ID
-                        ctab[src, q] = c
-                        ctab[dst, q] = c
-                    for q in range((x + PBITS - 1) // PBITS):
-                        pmask[dst, q] = pmask[src, q]
-                    if use_feat:
-                        _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta)
-                new_slot[out] = dst
-                c_b[out] = b
-                c_w[out] = w
-                c_s[out] = s
-                out += 1
-                k -= 1
+        for _j in range(k):  # a join's targets are found in pass 3b, child by child (see there)
+            if taken[h] == 0:
+                taken[h] = 1
+                dst = src
+            else:
+                nfree -= 1
+                dst = free[nfree]
+                copies += 1
+                if far and nfree >= AHEAD:  # the row the copy AHEAD copies from now will write: a random
+                    _prefetch_row(hdr, ctab, pmask, free[nfree - AHEAD])  # row, each line read before written
+                x = hdr[src, H_NV]  # the parent's real vertices: a reused row's stale tail is never read
+                for q in range(hdr.shape[1]):
+                    hdr[dst, q] = hdr[src, q]
+                for q in range((x + CHUNK - 1) >> 3):  # shared now: owned by neither row
+                    c = ctab[src, q] & CHUNK_ID
+                    ctab[src, q] = c
+                    ctab[dst, q] = c
+                for q in range((x + PBITS - 1) // PBITS):
+                    pmask[dst, q] = pmask[src, q]
+                if use_feat:
+                    _copy_features(src, dst, x, cnt, fsum, fout, lam, plam, theta)
+            new_slot[out] = dst
+            c_b[out] = b
+            out += 1
     for i in range(out if writes else 0):  # pass 3b: each join or new vertex from its row's own (its parent's) contents
         if far and i + 3 * AHEAD < out and c_b[i + 3 * AHEAD] >= 0:  # the rows, chunk tables and chunks of the
             prefetch(hdr, new_slot[i + 3 * AHEAD], 0)  # children ahead, a stage each (see .prefetch)
         if far and i + 2 * AHEAD < out and c_b[i + 2 * AHEAD] >= 0:
             h2 = new_slot[i + 2 * AHEAD]
             v2 = hdr[h2, H_PV]
-            w2 = c_w[i + 2 * AHEAD] if b_kind[c_b[i + 2 * AHEAD]] == JOIN else hdr[h2, H_NV]
             prefetch(ctab, h2, v2 >> 3)
-            prefetch(ctab, h2, w2 >> 3)
             prefetch(pmask, h2, v2 // PBITS)
-            prefetch(pmask, h2, w2 // PBITS)
+            if b_kind[c_b[i + 2 * AHEAD]] == JOIN:  # the row's mask and table, that its join's targets are found by
+                prefetch(ctab, h2, 0)
+                prefetch(ctab, h2, ctab.shape[1] - 1)
+                prefetch(pmask, h2, 0)
+            else:  # a new vertex's
+                w2 = hdr[h2, H_NV]
+                prefetch(ctab, h2, w2 >> 3)
+                prefetch(pmask, h2, w2 // PBITS)
         if far and i + AHEAD < out and c_b[i + AHEAD] >= 0:
             h1 = new_slot[i + AHEAD]
             v1 = hdr[h1, H_PV]
             c1 = ctab[h1, v1 >> 3] & CHUNK_ID
             prefetch(pool, c1, 0)  # the whole chunk: a shared one is copied
             prefetch(pool, c1, pool.shape[1] - 1)
-            w1 = c_w[i + AHEAD] if b_kind[c_b[i + AHEAD]] == JOIN else hdr[h1, H_NV]  # the other vertex written
-            if w1 >> 3 != v1 >> 3 and (w1 & 7 != 0 or b_kind[c_b[i + AHEAD]] == JOIN):  # (a new vertex at 8k: a
-                c1 = ctab[h1, w1 >> 3] & CHUNK_ID  # fresh chunk)
-                prefetch(pool, c1, 0)
-                prefetch(pool, c1, pool.shape[1] - 1)
+            b1 = c_b[i + AHEAD]
+            if b_kind[b1] == JOIN:
+                if c_b[i + AHEAD - 1] != b1:  # the first of its block's children: the chunks of the parent's
+                    for q in range((hdr[h1, H_NV] + CHUNK - 1) >> 3):  # pending vertices (the others share them)
+                        if (pmask[h1, q >> 2] >> ((q & 3) * CHUNK)) & 0xFF:
+                            c1 = ctab[h1, q] & CHUNK_ID
+                            prefetch(pool, c1, 0)
+                            prefetch(pool, c1, pool.shape[1] - 1)
+            else:
+                w1 = hdr[h1, H_NV]  # the new vertex (at 8k: a fresh chunk)
+                if w1 >> 3 != v1 >> 3 and w1 & 7 != 0:
+                    c1 = ctab[h1, w1 >> 3] & CHUNK_ID
+                    prefetch(pool, c1, 0)
+                    prefetch(pool, c1, pool.shape[1] - 1)
             n1 = ip[IP_NFREE] - 1 - AHEAD  # a chunk the children ahead may be given (the stack's top)
             if n1 >= 0:
                 prefetch(pool, cm[1, n1], 0)
@@ -993,13 +990,21 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             continue
         h = new_slot[i]
         kind = b_kind[b]
-        w = c_w[i]
-        s = c_s[i]
         v = hdr[h, H_PV]
-        cv = _own(pool, ctab, cm, ip, h, v >> 3)
-        ov = (v & 7) * rs
         dv = hdr[h, H_TPD + rs]
         p = _port(hdr[h, H_PR], r, dv)
+        w, s = 0, 0
+        if kind == JOIN:  # its target: the next after its block's last child's, from its row's own contents
+            if i > 0 and c_b[i - 1] == b:  # (the parent's, unchanged: the block's children are consecutive,
+                w, s = c_w[i - 1], c_s[i - 1] + 1  # the one in the parent's row first, and a copy shares
+            elif b_w[b] >= 0:  # the parent's chunks, made its own only when written)
+                w = b_w[b]
+            w, s = _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s,
+                              hdr[h, H_NV] if b_w[b] < 0 else b_w[b] + 1, multigraph, planar)
+            c_w[i] = w
+            c_s[i] = s
+        cv = _own(pool, ctab, cm, ip, h, v >> 3)
+        ov = (v & 7) * rs
         if kind == NEW:
             x = hdr[h, H_NV]
             if (x & 7) == 0:  # the first vertex of a chunk: a fresh one
