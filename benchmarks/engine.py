@@ -23,7 +23,26 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-The latest figures (2026-12-18, 07:11-07:14, one full run at load ~1 on a
+The latest figures (2026-12-18, 08:59-09:06, one full run at load ~1; a
+join's target found in pass 3b, where it is written, not also in pass 3a):
+1. 10.4x (1.722 s -> 0.166 s); 2. 18.9 s CPU, 71 MB; 3. 914 and 797 bytes;
+4. 1.6 us (baseline 47.7); 5. 5.8x (6.70 s -> 1.16 s) and 3.4x (50.38 s ->
+14.88 s).  That change in lock-step against the tree before: 1.018x and
+1.019x in two runs (19.17 s -> 18.82 s); 0.99-1.00x at N = 1000, 10 000
+and with features (``engine_ab.py``).  Where N = 100 000 goes, the passes
+called one at a time from Python (same ranked sets): count 6.4 s, select
+1.1 s, sweeps 0.8 s, materialise 9.3 s (of which, by the cycle counter:
+pass 3a 4.9 s, 1.1 s of it the row copies and 2.5 s finding the join
+targets, 90 million records read of which 50 million had the wrong
+degree; pass 3b 4.8 s; the free rows 0.6 s), room 0.4 s.  The count pass
+is ~15 ns a parent for two to four random cache lines, about what one
+independent random read costs on this machine (17 ns for numpy's gather
+over 64 MB), and the copies ~240 ns each for ~20 lines: 15 s needs fewer
+lines per hypothesis, not fewer instructions.  Tried and not kept: each
+copy written at once in pass 3a while its row is in cache, the parent's
+own child left to pass 3b: 0.94x in lock-step.
+
+The figures before (2026-12-18, 07:11-07:14, one full run at load ~1 on a
 freshly started machine; blocks weighted as they are written, the candidate
 count and the chunks needed summed in the passes that make them, the sort's
 classes read once, no scan for copies in a level of follows): 1. 11.1x
