@@ -616,8 +616,9 @@ def _planar_ports(pool, ctab, h, rs, v, p, w, d):
 def _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s, w_hi, multigraph, planar):
     """The first join of row ``h``'s ``(v, p)`` (``v`` of degree ``dv``) at or after port ``s`` of vertex
     ``w``, below vertex ``w_hi``: ``(w, s)`` of the next pending port a join block's enumeration takes,
-    ``(-1, 0)`` if none.  The order is pass 1's count's: vertices ascending, skipping those without a
-    pending port by the row's mask, then ports ascending."""
+    ``(-1, 0)`` if none (pass 1 counted the block's joins, so a kept child always has one).  The order is
+    the candidates' within their block, as the reference engine ranks them: vertices ascending (those
+    without a pending port skipped by the row's mask), then ports ascending."""
     while w < w_hi:
         mask = pmask[h, w // PBITS] >> (w % PBITS)
         if mask == 0:  # none in the rest of this word
@@ -994,10 +995,10 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
         dv = hdr[h, H_TPD + rs]
         p = _port(hdr[h, H_PR], r, dv)
         w, s = 0, 0
-        if kind == JOIN:  # its target: the next after its block's last child's, from its row's own contents
-            if i > 0 and c_b[i - 1] == b:  # (the parent's, unchanged: the block's children are consecutive,
-                w, s = c_w[i - 1], c_s[i - 1] + 1  # the one in the parent's row first, and a copy shares
-            elif b_w[b] >= 0:  # the parent's chunks, made its own only when written)
+        if kind == JOIN:  # its target: the next after that of the child before it in its block, from its row's
+            if i > 0 and c_b[i - 1] == b:  # own contents (the parent's, unchanged: a block's children are
+                w, s = c_w[i - 1], c_s[i - 1] + 1  # consecutive, the one in the parent's row first, and a copy
+            elif b_w[b] >= 0:  # shares the parent's chunks, made its own only when written)
                 w = b_w[b]
             w, s = _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s,
                               hdr[h, H_NV] if b_w[b] < 0 else b_w[b] + 1, multigraph, planar)
