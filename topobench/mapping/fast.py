@@ -631,8 +631,8 @@ def _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s, w_hi, multigrap
                 w += 1
             s = 0
             continue  # (a stale bit past the model ends the loop)
-        cw, ow = _rec(ctab, h, w, rs)
-        if pool[cw, ow] == d and (multigraph or not (w == v or _is_neighbour(hdr, h, rs, dv, w))):
+        if _join_target(pool, pmask, ctab, hdr, h, rs, v, dv, w, d, multigraph):
+            cw, ow = _rec(ctab, h, w, rs)
             while s < d:
                 if (pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p)
                         and (not planar or _keeps_planar(pool, ctab, h, rs, v, p, w, s))):
