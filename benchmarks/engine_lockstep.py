@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 from topobench.mapping.policy import Policy
 
-from engine import walk
+from engine import lockstep, walk
 from engine_ab import ROOT, load, source_at
 
 
@@ -37,14 +36,12 @@ def main() -> None:
                 load("fast_b", (ROOT / "topobench" / "mapping" / "fast.py").read_text(), Path(tmp))]
         engines = [m.FastEngine(Policy(n=args.n), log.observations[0].degree, None) for m in mods]
         totals = [[0.0, 0.0], [0.0, 0.0]]  # per engine: steps that kept the size and copied nothing, the others
-        for t, (a, o) in enumerate(zip(log.actions, log.observations[1:])):
+        held = len(engines[0])
+        for dts in lockstep(engines, log):
+            follows = len(engines[0]) == held and engines[0].copies == 0  # (the two hold the same set)
+            for k in (0, 1):
+                totals[k][0 if follows else 1] += dts[k]
             held = len(engines[0])
-            for k in ((0, 1) if t % 2 == 0 else (1, 0)):
-                t0 = time.thread_time()
-                engines[k].step(a, o.degree, None)
-                dt = time.thread_time() - t0
-                follows = len(engines[k]) == held and engines[k].copies == 0
-                totals[k][0 if follows else 1] += dt
         assert engines[0].export() == engines[1].export(), "the two engines disagree"
     (fa, oa), (fb, ob) = totals
     print(f"N={args.n} lock-step: {args.rev} {fa + oa:.3f} s (steps that kept the size and copied nothing "
