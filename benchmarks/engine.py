@@ -34,15 +34,18 @@ Prints:
 
 Run: ``python benchmarks/engine.py [--reference] [--big-n 100000] [--only 1,4]``.
 
-Figure 2 as a ratio (2026-12-18, ``--only 2`` at 10:30-10:34, load ~1):
-252.4 s -> 28.1 s, 9.0x, peak 71 MB (baseline 255 MB); the same
-comparison from a script of its own at 10:20-10:25, 258.3 s -> 27.6 s,
-9.4x.  Tried and not kept that morning: the last child of a parent to
+The latest figures (2026-12-18, 10:38-10:45, one full run at load ~0.6;
+figure 2 a ratio in lock-step): 1. 11.4x (2.113 s -> 0.185 s); 2. 9.1x
+(246.3 s -> 27.0 s), 71 MB (baseline 255 MB); 3. 914 and 797 bytes; 4. 1.6
+us (baseline 51.7); 5. 5.8x (7.62 s -> 1.31 s) and 3.4x (60.65 s -> 17.81
+s).  Figure 2 alone before (``--only 2``, 10:30-10:34): 252.4 s -> 28.1 s,
+9.0x; from a script of its own at 10:20-10:25, 258.3 s -> 27.6 s, 9.4x.
+Tried and not kept that morning: the last child of a parent to
 write its robot vertex's chunk took the chunk over instead of copying it
 (the others had copied theirs, so no other row named it): 1.000x in
 lock-step, the chunk copies are not where the time goes.
 
-The latest figures (2026-12-18, 08:59-09:06, one full run at load ~1; a
+The figures before (2026-12-18, 08:59-09:06, one full run at load ~1; a
 join's target found in pass 3b, where it is written, not also in pass 3a):
 1. 10.4x (1.722 s -> 0.166 s); 2. 18.9 s CPU, 71 MB; 3. 914 and 797 bytes;
 4. 1.6 us (baseline 47.7); 5. 5.8x (6.70 s -> 1.16 s) and 3.4x (50.38 s ->
