@@ -181,13 +181,20 @@ def _prefetch_vertex(pool, ctab, h, u, rs, table):
 
 
 @njit(cache=True, inline="always")
-def _prefetch_row(hdr, ctab, pmask, h):
-    """Prefetch row ``h``'s header, the two ends of its chunk table and its pending mask: what a
-    copy reads from its parent's row or writes into a free one."""
-    prefetch(hdr, h, 0)
+def _prefetch_tables(ctab, pmask, h):
+    """Prefetch the two ends of row ``h``'s chunk table and its pending mask: what finding a join's
+    targets reads of the row besides its header."""
     prefetch(ctab, h, 0)
     prefetch(ctab, h, ctab.shape[1] - 1)
     prefetch(pmask, h, 0)
+
+
+@njit(cache=True, inline="always")
+def _prefetch_row(hdr, ctab, pmask, h):
+    """Prefetch row ``h``'s header and its tables (:func:`_prefetch_tables`): what a copy reads from its
+    parent's row or writes into a free one."""
+    prefetch(hdr, h, 0)
+    _prefetch_tables(ctab, pmask, h)
 
 
 @njit(cache=True, inline="always")
@@ -601,12 +608,19 @@ def _join_target(pool, pmask, ctab, hdr, h, rs, v, dv, w, d, multigraph):
 
 
 @njit(cache=True, inline="always")
+def _open_port(pool, cw, ow, v, p, w, s):
+    """Whether port ``s`` of vertex ``w`` (its record at ``pool[cw, ow:]``) is pending and not the robot's own
+    ``(v, p)``: a port ``(v, p)`` may join."""
+    return pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p)
+
+
+@njit(cache=True, inline="always")
 def _planar_ports(pool, ctab, h, rs, v, p, w, d):
     """How many of ``w``'s pending ports (``(v, p)`` itself excluded) ``(v, p)`` can join keeping genus 0."""
     cw, ow = _rec(ctab, h, w, rs)
     ok = 0
     for s in range(d):
-        if pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p):
+        if _open_port(pool, cw, ow, v, p, w, s):
             if _keeps_planar(pool, ctab, h, rs, v, p, w, s):
                 ok += 1
     return ok
@@ -634,7 +648,7 @@ def _next_join(pool, pmask, ctab, hdr, h, rs, v, dv, p, d, w, s, w_hi, multigrap
         if _join_target(pool, pmask, ctab, hdr, h, rs, v, dv, w, d, multigraph):
             cw, ow = _rec(ctab, h, w, rs)
             while s < d:
-                if (pool[cw, ow + 1 + s] == PENDING and not (w == v and s == p)
+                if (_open_port(pool, cw, ow, v, p, w, s)
                         and (not planar or _keeps_planar(pool, ctab, h, rs, v, p, w, s))):
                     return w, s
                 s += 1
@@ -955,9 +969,7 @@ def _materialise(nb, s64, s32, pool, pmask, sf, bl_i, bl_f, f):
             prefetch(ctab, h2, v2 >> 3)
             prefetch(pmask, h2, v2 // PBITS)
             if b_kind[c_b[i + 2 * AHEAD]] == JOIN:  # the row's mask and table, that its join's targets are found by
-                prefetch(ctab, h2, 0)
-                prefetch(ctab, h2, ctab.shape[1] - 1)
-                prefetch(pmask, h2, 0)
+                _prefetch_tables(ctab, pmask, h2)  # (its header was a stage before)
             else:  # a new vertex's
                 w2 = hdr[h2, H_NV]
                 prefetch(ctab, h2, w2 >> 3)
