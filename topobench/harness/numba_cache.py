@@ -76,10 +76,14 @@ def prime_numba_cache(python: str = sys.executable) -> Path:
     """Compile topobench's kernels into :func:`numba_cache_dir` (built-ins only,
     no plugin imported) unless it is current; returns the folder.  Safe to call
     from concurrent processes (an ``fcntl`` lock) and cheap when current."""
+    return _prime(python, interpreter_key(python))
+
+
+def _prime(python: str, key: str) -> Path:
+    """:func:`prime_numba_cache` for ``python``, whose :func:`interpreter_key` the caller has."""
     import fcntl
 
     cache = numba_cache_dir()
-    key = interpreter_key(python)
     with _PRIME_LOCK:
         if key in _PRIMED:
             return _PRIMED[key]
@@ -117,7 +121,7 @@ def seed_numba_cache(scratch: Path, uid: int | None, python: str) -> tuple[Path,
     note = _PRIME_FAILED.get(key)
     if note is None:
         try:
-            source = prime_numba_cache(python)
+            source = _prime(python, key)
             shutil.copytree(source, target, ignore=shutil.ignore_patterns(".lock", ".stamp"), dirs_exist_ok=True)
             note = "primed"
         except (InfrastructureError, OSError) as exc:
