@@ -312,9 +312,16 @@ def lockstep(engines: list[Any], log: ObservationLog) -> Iterator[list[float]]:
         yield dts
 
 
+def warm(classes: tuple[type, ...], log: ObservationLog, use_features: bool = False) -> None:
+    """Replay ``log`` at N = 4 with each engine class, so that the timings that follow find their
+    kernels compiled (or loaded from numba's cache) and do not count it."""
+    for cls in classes:
+        replay_with(cls, Policy(n=4, use_features=use_features), log)
+
+
 def ratio_line(label: str, old: type, new: type, policy: Policy, log: ObservationLog, goal: str,
                repeats: int = 5) -> float:
-    replay_with(old, Policy(n=4, use_features=policy.use_features), log)  # warm: compiled or cached kernels
+    warm((old, new), log, policy.use_features)
     to, eo, _, _ = replay_with(old, policy, log)
     tn, en, _, _ = replay_with(new, policy, log)
     assert eo.export() == en.export(), f"{label}: the engines disagree"
@@ -339,6 +346,7 @@ def main() -> None:
         ratio_line(f"1. paper-50-1.2:3, {n_steps} steps, N=1000", Old, FastEngine, Policy(n=1000), log, "goal >= 8x")
 
     if 2 in only:
+        warm((Old, FastEngine), log)  # (with ``--only 2`` nothing has run yet)
         engines = [cls(Policy(n=args.big_n), log.observations[0].degree, None) for cls in (Old, FastEngine)]
         cpu, peak = [0.0, 0.0], [0, 0]
         for dts in lockstep(engines, log):
@@ -361,8 +369,7 @@ def main() -> None:
     if 4 in only:
         ring = ring_log()
         floors = [float("inf")] * 2
-        for cls in (Old, FastEngine):
-            replay_with(cls, Policy(n=1), ring)
+        warm((Old, FastEngine), ring)
         for _ in range(10):  # interleaved, the least of 10: a run is a few milliseconds, a burst of load longer
             for k, cls in enumerate((Old, FastEngine)):
                 floors[k] = min(floors[k], 1e6 * replay_with(cls, Policy(n=1), ring)[0] / 5000)
@@ -376,8 +383,7 @@ def main() -> None:
                 flog = walk(f"paper-30-1.6:{i}", i, {"sigma": 16.0, "m": 4})
                 pol = Policy(n=n, use_features=True, omega=2.0)
                 if i == 0:
-                    replay_with(Old, Policy(n=4, use_features=True), flog)
-                    replay_with(FastEngine, Policy(n=4, use_features=True), flog)
+                    warm((Old, FastEngine), flog, True)
                 to, eo, _, _ = replay_with(Old, pol, flog)
                 tn, en, _, _ = replay_with(FastEngine, pol, flog)
                 assert eo.export() == en.export(), "features: the engines disagree"
